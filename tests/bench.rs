@@ -65,7 +65,7 @@ fn short_bench_writes_four_consistent_files() {
     let mut rows = csv_text.lines();
     assert_eq!(
         rows.next().unwrap(),
-        "method,count,frame,cpu_ms,gpu_ms,fragments,vertices,clipping_primitives"
+        "method,count,frame,cpu_ms,gpu_ms,fragments,vertices,clipping_primitives,instructions_per_frame"
     );
     let rows: Vec<Vec<String>> = rows
         .map(|l| l.split(',').map(str::to_string).collect())

@@ -1,9 +1,20 @@
-//! The perf-regression gate: passes against itself, fails against a baseline made 30 % faster
-//! or one with fewer fragments. Exit status 3 means "regression". One test function, so that
-//! nothing else runs beside the timed runs.
+//! The perf-regression gate, tested without relying on the machine's speed.
+//!
+//! - Exact signals (counters, instructions per frame) trip on doctored baselines and pass
+//!   against themselves; instruction counts repeat between runs.
+//! - Timing trips on a known slowdown that is large against any noise: a cell compared with a
+//!   reference whose timings are those of a method measured ~3× faster in the same run (or the
+//!   same sitting, for A/B), with a tolerance far below that factor. A machine twice as fast or
+//!   slow, or one with a busy core, slows both sides alike.
+//!
+//! Exit status 3 means "regression".
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+
+fn bin() -> &'static str {
+    env!("CARGO_BIN_EXE_glyphmarch")
+}
 
 fn dir(name: &str) -> PathBuf {
     let d = PathBuf::from(concat!(
@@ -12,163 +23,354 @@ fn dir(name: &str) -> PathBuf {
     ))
     .join(name);
     let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
     d
 }
 
-/// Big enough (a few ms per frame) that one run's median is not at the mercy of scheduler
-/// noise: with 5 runs the gate's interval is their full range.
+fn text(out: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+/// A bench whose sdf cells cost a few ms per frame at 160×160 (stable medians).
+const BENCH: [&str; 12] = [
+    "--methods",
+    "boxes,sdf",
+    "--counts",
+    "400",
+    "--frames",
+    "20",
+    "--size",
+    "160x160",
+    "--warmup-frames",
+    "2",
+    "--rounds",
+    "1",
+];
+
 fn bench(out: &Path, extra: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
-        .args([
-            "bench",
-            "--methods",
-            "boxes,sdf",
-            "--counts",
-            "400",
-            "--frames",
-            "60",
-            "--size",
-            "160x160",
-            "--warmup-frames",
-            "3",
-            "--rounds",
-            "3",
-            "--quiet",
-            "--validation",
-            "--out",
-        ])
+    Command::new(bin())
+        .arg("bench")
+        .args(BENCH)
+        .args(["--quiet", "--validation", "--out"])
         .arg(out)
         .args(extra)
         .output()
         .unwrap()
 }
 
-fn edit_baseline(src: &Path, dst: &Path, f: impl Fn(&mut serde_json::Value)) {
-    let mut v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(src).unwrap()).unwrap();
-    for cell in v["cells"].as_array_mut().unwrap() {
-        if cell["method"] == "sdf" {
-            f(cell);
-        }
-    }
-    std::fs::write(dst, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn write_json(path: &Path, v: &serde_json::Value) {
+    std::fs::write(path, serde_json::to_string_pretty(v).unwrap()).unwrap();
+}
+
+fn cell<'a>(v: &'a mut serde_json::Value, method: &str) -> &'a mut serde_json::Value {
+    v["cells"]
+        .as_array_mut()
+        .unwrap()
+        .iter_mut()
+        .find(|c| c["method"] == method)
+        .unwrap()
+}
+
+/// `glyphmarch compare --baseline B CURRENT…`: exit code, output, compare.json.
+fn compare(baseline: &Path, current: &[&Path], extra: &[&str]) -> (i32, String, serde_json::Value) {
+    let out_dir = baseline.with_extension("cmp");
+    let out = Command::new(bin())
+        .arg("compare")
+        .arg("--baseline")
+        .arg(baseline)
+        .args(current)
+        .args(extra)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    let cmp = std::fs::read_to_string(out_dir.join("compare.json"))
+        .map(|t| serde_json::from_str(&t).unwrap())
+        .unwrap_or(serde_json::Value::Null);
+    (out.status.code().unwrap_or(-1), text(&out), cmp)
 }
 
 #[test]
-fn gate_passes_against_itself_and_catches_regressions() {
-    let base_dir = dir("baseline");
-    let out = bench(&base_dir, &[]);
+fn stored_baselines_counters_and_a_known_slowdown() {
+    let d = dir("stored");
+    let out = bench(&d.join("run"), &[]);
+    assert!(out.status.success(), "{}", text(&out));
+    let run = d.join("run/summary.json");
+    let summary = read_json(&run);
     assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        summary["build"]["commit"].is_string(),
+        "build.commit in {summary}"
     );
-    let baseline = base_dir.join("summary.json");
-    let gate = |name: &str, baseline: &Path| {
-        let d = dir(name);
-        let out = bench(
-            &d,
-            &[
-                "--compare",
-                baseline.to_str().unwrap(),
-                "--repeats",
-                "5",
-                "--tolerance",
-                "15%",
-                "--normalize-by",
-                "boxes",
-            ],
-        );
-        let text = format!(
-            "{}{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let compare: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(d.join("compare.json")).unwrap())
-                .unwrap();
-        (out.status.code(), text, compare)
-    };
 
-    // Against itself: same counters exactly, timing within tolerance.
-    let (code, text, cmp) = gate("self", &baseline);
-    assert_eq!(code, Some(0), "{text}");
+    // Against itself: counters equal, every timing ratio exactly 1.
+    let (code, out, cmp) = compare(&run, &[&run], &["--tolerance", "15%"]);
+    assert_eq!(code, 0, "{out}");
     assert_eq!(cmp["regressions"], 0);
-    let sdf = cmp["cells"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|c| c["method"] == "sdf")
-        .unwrap()
-        .clone();
-    assert_eq!(
-        sdf["fragments"], sdf["baseline_fragments"],
-        "counters are deterministic"
-    );
-    assert!(sdf["ratio_ci"].is_array());
+    for c in cmp["cells"].as_array().unwrap() {
+        assert_eq!(c["fragments"], c["baseline_fragments"]);
+        assert_eq!(c["ratio_median"], 1.0, "{c}");
+    }
 
-    // A baseline 30 % faster for sdf: the whole interval lies beyond +15 %.
-    let faster = dir("faster-baseline");
-    std::fs::create_dir_all(&faster).unwrap();
-    let faster = faster.join("summary.json");
-    edit_baseline(&baseline, &faster, |cell| {
-        for k in ["mean", "p50", "p95", "p99"] {
-            let v = cell["gpu_ms"][k].as_f64().unwrap();
-            cell["gpu_ms"][k] = serde_json::json!(v * 0.7);
-        }
-    });
-    let (code, text, cmp) = gate("vs-faster", &faster);
-    assert_eq!(code, Some(3), "{text}");
-    assert!(text.contains("slower"), "{text}");
+    // A known slowdown: the baseline's sdf timings are the boxes' of the same run (boxes draw
+    // the same proxies without marching). Measured here ~3× faster than sdf; tolerance 15 %.
+    let mut v = summary.clone();
+    let boxes_gpu = cell(&mut v, "boxes")["gpu_ms"].clone();
+    let sdf_p50 = cell(&mut v, "sdf")["gpu_ms"]["p50"].as_f64().unwrap();
+    assert!(
+        sdf_p50 > 1.5 * boxes_gpu["p50"].as_f64().unwrap(),
+        "sdf ({sdf_p50} ms) should cost well over the bare boxes ({boxes_gpu})"
+    );
+    cell(&mut v, "sdf")["gpu_ms"] = boxes_gpu;
+    let faster = d.join("faster.json");
+    write_json(&faster, &v);
+    let (code, out, cmp) = compare(&faster, &[&run], &["--tolerance", "15%"]);
+    assert_eq!(code, 3, "{out}");
+    assert!(out.contains("slower"), "{out}");
     assert_eq!(cmp["regressions"], 1);
 
-    // A baseline with fewer fragments: the current build does more work.
-    let fewer = dir("fewer-baseline");
-    std::fs::create_dir_all(&fewer).unwrap();
-    let fewer = fewer.join("summary.json");
-    edit_baseline(&baseline, &fewer, |cell| {
-        let v = cell["fragments_per_frame"].as_f64().unwrap();
-        cell["fragments_per_frame"] = serde_json::json!(v * 0.9);
-    });
-    let (code, text, _) = gate("vs-fewer", &fewer);
-    assert_eq!(code, Some(3), "{text}");
-    assert!(text.contains("more-work"), "{text}");
+    // Fewer fragments in the baseline: the current build does more work (exact counters).
+    let mut v = summary.clone();
+    let f = cell(&mut v, "sdf")["fragments_per_frame"].as_f64().unwrap();
+    cell(&mut v, "sdf")["fragments_per_frame"] = serde_json::json!(f * 0.99);
+    let fewer = d.join("fewer.json");
+    write_json(&fewer, &v);
+    let (code, out, _) = compare(&fewer, &[&run], &[]);
+    assert_eq!(code, 3, "{out}");
+    assert!(out.contains("more-work"), "{out}");
 
-    gate_refuses_an_incomparable_baseline();
+    // Baselines that cannot gate anything are refused, naming the field.
+    let mut v = summary.clone();
+    v["cells"] = serde_json::json!([]);
+    let empty = d.join("empty.json");
+    write_json(&empty, &v);
+    let (code, out, _) = compare(&empty, &[&run], &[]);
+    assert_eq!(code, 1, "{out}");
+    assert!(out.contains("no cells"), "{out}");
+    let mut v = summary.clone();
+    cell(&mut v, "sdf")["gpu_ms"]["p50"] = serde_json::json!(0.0);
+    let zero = d.join("zero.json");
+    write_json(&zero, &v);
+    let (code, out, _) = compare(&zero, &[&run], &[]);
+    assert_eq!(code, 1, "{out}");
+    assert!(out.contains("gpu_ms.p50"), "{out}");
+
+    // A baseline of another size is not comparable.
+    let mut v = summary.clone();
+    v["size"] = serde_json::json!([40, 40]);
+    let other = d.join("other-size.json");
+    write_json(&other, &v);
+    let (code, out, _) = compare(&other, &[&run], &[]);
+    assert_eq!(code, 1, "{out}");
+    assert!(
+        out.contains("not comparable") && out.contains("size"),
+        "{out}"
+    );
+
+    // bench --compare runs the current build and gates it the same way.
+    let out = bench(
+        &d.join("gate"),
+        &["--compare", fewer.to_str().unwrap(), "--repeats", "2"],
+    );
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    assert!(text(&out).contains("more-work"), "{}", text(&out));
 }
 
-/// Not a #[test] of its own: run beside the timing test it would disturb its measurements.
-fn gate_refuses_an_incomparable_baseline() {
-    let base_dir = dir("other-size");
-    let out = Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
+fn valgrind_available() -> bool {
+    let ok = Command::new("valgrind")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        assert!(
+            std::env::var("CI").is_err(),
+            "valgrind is missing (bash .ci/setup installs it)"
+        );
+        eprintln!("NOT RUN: valgrind is not installed (bash .ci/setup installs it)");
+    }
+    ok
+}
+
+/// A tiny bench counted under callgrind.
+fn counted(out: &Path) -> serde_json::Value {
+    let o = Command::new(bin())
         .args([
             "bench",
             "--methods",
-            "boxes",
+            "boxes,sdf",
             "--counts",
-            "8",
+            "50",
             "--frames",
             "4",
             "--size",
-            "40x40",
+            "64x64",
             "--warmup-frames",
             "1",
+            "--rounds",
+            "2",
             "--quiet",
+            "--count-instructions",
             "--out",
         ])
-        .arg(&base_dir)
+        .arg(out)
         .output()
         .unwrap();
-    assert!(out.status.success());
-    let d = dir("incomparable");
-    let out = bench(
-        &d,
-        &["--compare", base_dir.join("summary.json").to_str().unwrap()],
-    );
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{stderr}");
-    assert!(
-        stderr.contains("not comparable") && stderr.contains("size"),
-        "{stderr}"
-    );
+    assert!(o.status.success(), "{}", text(&o));
+    read_json(&out.join("summary.json"))
+}
+
+#[test]
+fn instructions_repeat_and_gate_exactly() {
+    if !valgrind_available() {
+        return;
+    }
+    let d = dir("instructions");
+    let mut first = counted(&d.join("first"));
+    let second = counted(&d.join("second"));
+    let ipf = |v: &serde_json::Value, m: &str| {
+        v["cells"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["method"] == m)
+            .unwrap()["instructions_per_frame"]
+            .as_f64()
+            .unwrap()
+    };
+    for m in ["boxes", "sdf"] {
+        let (a, b) = (ipf(&first, m), ipf(&second, m));
+        assert!(a > 0.0);
+        // Repeatable: the count is a property of the build, not of the moment.
+        assert!(
+            (a - b).abs() <= 2e-3 * a,
+            "{m}: {a} vs {b} instructions per frame"
+        );
+    }
+    assert!(ipf(&first, "sdf") > ipf(&first, "boxes"));
+    assert!(first["instructions_environment"]["cpu_model"].is_string());
+    let csv = std::fs::read_to_string(d.join("first/frames.csv")).unwrap();
+    assert!(csv
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with(",instructions_per_frame"));
+    let row = csv.lines().nth(1).unwrap();
+    assert!(!row.ends_with(','), "a counted run fills the column: {row}");
+
+    let a = d.join("first/summary.json");
+    let b = d.join("second/summary.json");
+    let (code, out, cmp) = compare(&a, &[&b], &["--tolerance", "900%"]);
+    assert_eq!(code, 0, "{out}");
+    assert!(cmp["instructions_skipped"].is_null(), "{cmp}");
+
+    // 5 % more instructions than a doctored baseline: a regression at 1 %, whatever the timing.
+    let sdf = cell(&mut first, "sdf");
+    let i = sdf["instructions_per_frame"].as_f64().unwrap();
+    sdf["instructions_per_frame"] = serde_json::json!(i / 1.05);
+    let fewer = d.join("fewer-instructions.json");
+    write_json(&fewer, &first);
+    let (code, out, cmp) = compare(&fewer, &[&b], &["--tolerance", "900%"]);
+    assert_eq!(code, 3, "{out}");
+    assert!(out.contains("instructions +5."), "{out}");
+    assert_eq!(cmp["regressions"], 1);
+
+    // Counted on another CPU: not compared, and saying why.
+    first["instructions_environment"]["cpu_model"] = serde_json::json!("Some Other CPU");
+    let elsewhere = d.join("elsewhere.json");
+    write_json(&elsewhere, &first);
+    let (code, out, cmp) = compare(&elsewhere, &[&b], &["--tolerance", "900%"]);
+    assert_eq!(code, 0, "{out}");
+    let why = cmp["instructions_skipped"].as_str().unwrap();
+    assert!(why.contains("Some Other CPU"), "{why}");
+}
+
+/// A stand-in "reference build" for A/B: the real binary drawing bare boxes where asked for
+/// sdf, its results relabelled sdf. Same proxies, so the same counters: only the timing says
+/// that the build under test (real sdf, ~3× the work) is slower.
+fn fast_reference(d: &Path) -> PathBuf {
+    let script = d.join("fast-reference.sh");
+    std::fs::write(
+        &script,
+        format!(
+            "#!/bin/sh\nset -e\nout=$(printf '%s\\n' \"$@\" | sed -n '/^--out$/{{n;p}}')\n\
+             {} $(printf '%s\\n' \"$@\" | sed 's/^sdf$/boxes/')\n\
+             sed -i 's/\"method\": \"boxes\"/\"method\": \"sdf\"/' \"$out/summary.json\" \"$out/frames.csv\"\n\
+             sed -i 's/^boxes,/sdf,/' \"$out/frames.csv\"\n",
+            bin()
+        ),
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).unwrap();
+    script
+}
+
+fn ab(out: &Path, other: &Path, methods: &str, tolerance: &str) -> (Output, serde_json::Value) {
+    let o = Command::new(bin())
+        .args([
+            "bench",
+            "--methods",
+            methods,
+            "--counts",
+            "400",
+            "--frames",
+            "20",
+            "--size",
+            "160x160",
+            "--warmup-frames",
+            "2",
+            "--rounds",
+            "1",
+            "--quiet",
+            "--repeats",
+            "4",
+            "--tolerance",
+            tolerance,
+            "--ab",
+        ])
+        .arg(other)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    let ab = std::fs::read_to_string(out.join("ab.json"))
+        .map(|t| serde_json::from_str(&t).unwrap())
+        .unwrap_or(serde_json::Value::Null);
+    (o, ab)
+}
+
+#[test]
+fn ab_passes_an_identical_build_and_trips_on_a_slow_one() {
+    let d = dir("ab");
+    // The same build on both sides: counters equal, no regression (tolerance 50 %: only a
+    // slowdown far beyond noise could trip it, and the order alternates every round).
+    let (o, rep) = ab(&d.join("same"), Path::new(bin()), "boxes,sdf", "50%");
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert_eq!(rep["kind"], "A/B");
+    assert_eq!(rep["runs"], 4);
+    for c in rep["cells"].as_array().unwrap() {
+        assert_eq!(c["fragments"], c["baseline_fragments"], "{c}");
+        assert!(c["ratio_ci"].is_array(), "{c}");
+    }
+    assert!(d.join("same/summary.json").exists() && d.join("same/frames.csv").exists());
+
+    // Against a reference that is ~3× faster on sdf: trips by timing alone.
+    let fast = fast_reference(&d);
+    let (o, rep) = ab(&d.join("slow"), &fast, "sdf", "50%");
+    assert_eq!(o.status.code(), Some(3), "{}", text(&o));
+    let c = &rep["cells"][0];
+    assert_eq!(c["fragments"], c["baseline_fragments"], "{c}");
+    assert!(c["verdict"].as_str().unwrap().starts_with("slower"), "{c}");
+
+    // A reference that is not a glyphmarch bench fails clearly.
+    let (o, _) = ab(&d.join("missing"), &d.join("no-such-binary"), "sdf", "50%");
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o).contains("no such program"), "{}", text(&o));
 }

@@ -142,6 +142,133 @@ impl FieldArgs {
     }
 }
 
+/// `glyphmarch bench`'s options.
+#[derive(Args, Clone)]
+struct BenchArgs {
+    /// Methods and settings, comma-separated (poly100, sdf, sdf:steps=32, analytic, boxes, …).
+    #[arg(long, default_value = "poly100,poly200,poly724,sdf")]
+    methods: String,
+    /// Glyph counts of the generated, seeded tensor grid.
+    #[arg(long, default_value = "100,1000,10000,100000", value_delimiter = ',')]
+    counts: Vec<usize>,
+    /// Timed seconds per (method, count) cell; 60 is the paper's protocol.
+    #[arg(long, default_value_t = 60.0)]
+    seconds: f64,
+    /// Frames drawn and dropped before each cell's timing starts.
+    #[arg(long, default_value_t = 10)]
+    warmup_frames: u32,
+    /// Image size WxH.
+    #[arg(long, default_value = "500x500", value_parser = parse_size)]
+    size: (u32, u32),
+    /// Bench this scene instead of generated grids (then --counts does not apply).
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// A tensor field to bench (added to --scene if both are given).
+    #[command(flatten)]
+    field: FieldArgs,
+    /// Output directory: summary.json, frames.csv, table.md, fps.svg (and compare.json,
+    /// ab.json for the gate).
+    #[arg(long, default_value = "bench-out")]
+    out: PathBuf,
+    /// Seed of the generated tensor grids.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Slices per cell, run round-robin across methods.
+    #[arg(long, default_value_t = 3)]
+    rounds: u32,
+    /// Hide the progress bar.
+    #[arg(long)]
+    quiet: bool,
+    /// A fixed number of timed frames per cell (instead of --seconds) on a fixed camera
+    /// path: frame k shows the scene turned by k/60 s of animation time. Needed for
+    /// --compare, --ab and --count-instructions, whose counters must come from the same path.
+    #[arg(long)]
+    frames: Option<u32>,
+    /// Also count each cell's CPU instructions per timed frame with Valgrind's callgrind
+    /// (lavapipe, LP_NUM_THREADS=0, Mesa's shader cache off): an exact, load-independent
+    /// work count, written as instructions_per_frame. Needs --frames.
+    #[arg(long)]
+    count_instructions: bool,
+    /// Perf gate: compare with a stored summary.json; exit status 3 on a regression. With
+    /// --ab, only its exact signals (counters, instructions) are compared.
+    #[arg(long)]
+    compare: Option<PathBuf>,
+    /// Perf gate: A/B against another glyphmarch binary (e.g. the parent commit's build), run
+    /// interleaved with this one, order reversed every round; exit status 3 on a regression.
+    #[arg(long)]
+    ab: Option<PathBuf>,
+    /// With --compare/--ab: how much slower (GPU ms p50) a cell may be, e.g. 10% or 0.1.
+    #[arg(long, default_value = "10%")]
+    tolerance: String,
+    /// With --compare/--ab: how many more instructions per frame a cell may execute.
+    #[arg(long, default_value = "1%")]
+    instructions_tolerance: String,
+    /// With --compare: repeated runs of the current build; with --ab: rounds of A and B.
+    #[arg(long, default_value_t = 5)]
+    repeats: u32,
+    /// With --compare: divide every cell's GPU time by this method's at the same count,
+    /// measured in the same run (cancels part of the machine's speed, not all of it).
+    #[arg(long)]
+    normalize_by: Option<String>,
+    /// Draw every glyph brick, also those outside the view frustum (to measure culling).
+    #[arg(long)]
+    no_cull: bool,
+    #[command(flatten)]
+    device: DeviceArgs,
+}
+
+impl BenchArgs {
+    /// The `bench` arguments that reproduce this run's cells in a child process (another
+    /// build for --ab, this one under callgrind), without --out and --quiet. Only options
+    /// every glyphmarch bench has understood since the perf gate existed.
+    fn child_args(&self) -> Result<Vec<String>, Error> {
+        if self.field.evals.is_some() || self.field.tensor.is_some() {
+            return Err(Error::Usage(
+                "--ab and --count-instructions take the scene as --scene FILE (put the tensor \
+                 field in the scene file)"
+                    .into(),
+            ));
+        }
+        let Some(frames) = self.frames else {
+            return Err(Error::Usage(
+                "--ab and --count-instructions need --frames N (a fixed camera path)".into(),
+            ));
+        };
+        let mut a = vec![
+            "--methods".to_string(),
+            self.methods.clone(),
+            "--frames".into(),
+            frames.to_string(),
+            "--warmup-frames".into(),
+            self.warmup_frames.to_string(),
+            "--size".into(),
+            format!("{}x{}", self.size.0, self.size.1),
+            "--rounds".into(),
+            self.rounds.to_string(),
+            "--seed".into(),
+            self.seed.to_string(),
+        ];
+        match &self.scene {
+            Some(p) => a.extend(["--scene".into(), p.display().to_string()]),
+            None => a.extend([
+                "--counts".into(),
+                self.counts
+                    .iter()
+                    .map(|c| c.to_string())
+                    .collect::<Vec<_>>()
+                    .join(","),
+            ]),
+        }
+        if self.no_cull {
+            a.push("--no-cull".into());
+        }
+        if let Some(d) = &self.device.device {
+            a.extend(["--device".into(), d.clone()]);
+        }
+        Ok(a)
+    }
+}
+
 /// The scene file, the command-line tensor field, or the field added to the file's glyphs.
 fn load_scene(path: Option<&std::path::Path>, field: &FieldArgs) -> Result<Scene, Error> {
     let spec = field.spec()?;
@@ -253,58 +380,30 @@ enum Command {
         #[command(flatten)]
         device: DeviceArgs,
     },
-    Bench {
-        #[arg(long, default_value = "poly100,poly200,poly724,sdf")]
-        methods: String,
-        #[arg(long, default_value = "100,1000,10000,100000", value_delimiter = ',')]
-        counts: Vec<usize>,
-        /// Timed seconds per (method, count) cell; 60 is the paper's protocol.
-        #[arg(long, default_value_t = 60.0)]
-        seconds: f64,
-        #[arg(long, default_value_t = 10)]
-        warmup_frames: u32,
-        #[arg(long, default_value = "500x500", value_parser = parse_size)]
-        size: (u32, u32),
-        /// Bench this scene instead of generated grids (then --counts does not apply).
+    /// The paper's experiment: frame rate per method and glyph count, the scene rotating, timed
+    /// with GPU timestamps; with --compare / --ab, the perf gate (exit status 3 on a regression).
+    Bench(Box<BenchArgs>),
+    /// Compare stored bench summaries: CURRENT runs (one or more summary.json) against
+    /// --baseline, with the perf gate's rules; exit status 3 on a regression.
+    Compare {
+        /// The reference summary.json.
         #[arg(long)]
-        scene: Option<PathBuf>,
-        /// A tensor field to bench (added to --scene if both are given).
-        #[command(flatten)]
-        field: FieldArgs,
-        #[arg(long, default_value = "bench-out")]
-        out: PathBuf,
-        /// Seed of the generated tensor grids.
-        #[arg(long, default_value_t = 7)]
-        seed: u64,
-        /// Slices per cell, run round-robin across methods.
-        #[arg(long, default_value_t = 3)]
-        rounds: u32,
-        /// Hide the progress bar.
-        #[arg(long)]
-        quiet: bool,
-        /// A fixed number of timed frames per cell (instead of --seconds) on a fixed camera
-        /// path: frame k shows the scene turned by k/60 s of animation time. Needed for
-        /// --compare, whose counters must come from the same path.
-        #[arg(long)]
-        frames: Option<u32>,
-        /// Perf gate: compare with a stored summary.json; exit status 3 on a regression.
-        #[arg(long)]
-        compare: Option<PathBuf>,
-        /// With --compare: how much slower (GPU ms p50) a cell may be, e.g. 10% or 0.1.
+        baseline: PathBuf,
+        /// One or more summary.json of the build under test (repeated runs give the interval).
+        #[arg(required = true)]
+        current: Vec<PathBuf>,
+        /// How much slower (GPU ms p50) a cell may be, e.g. 10% or 0.1.
         #[arg(long, default_value = "10%")]
         tolerance: String,
-        /// With --compare: repeated runs of the current build for the confidence interval.
-        #[arg(long, default_value_t = 5)]
-        repeats: u32,
-        /// With --compare: divide every cell's GPU time by this method's at the same count,
-        /// measured in the same run, so that the speed of the machine cancels (e.g. boxes).
+        /// How many more instructions per frame a cell may execute.
+        #[arg(long, default_value = "1%")]
+        instructions_tolerance: String,
+        /// Divide every cell's GPU time by this method's at the same count, in the same run.
         #[arg(long)]
         normalize_by: Option<String>,
-        /// Draw every glyph brick, also those outside the view frustum (to measure culling).
+        /// Write compare.json here.
         #[arg(long)]
-        no_cull: bool,
-        #[command(flatten)]
-        device: DeviceArgs,
+        out: Option<PathBuf>,
     },
     /// Fit diffusion tensors (two-pass WLS) and the uncertainty cone of e1 in every voxel;
     /// writes PREFIX_{evals,evecs,fa,cone_deg}.nii.gz and prints a JSON summary.
@@ -507,85 +606,32 @@ fn run(cli: Cli) -> Result<(), Error> {
             );
             check_validation(&ctx)
         }
-        Command::Bench {
-            methods,
-            counts,
-            seconds,
-            warmup_frames,
-            size,
-            scene,
-            field,
-            out,
-            seed,
-            rounds,
-            quiet,
-            frames,
-            compare,
+        Command::Bench(args) => bench_command(&args),
+        Command::Compare {
+            baseline,
+            current,
             tolerance,
-            repeats,
+            instructions_tolerance,
             normalize_by,
-            no_cull,
-            device,
+            out,
         } => {
-            let name = match (&scene, &field.evals, &field.tensor) {
-                (Some(p), _, _) | (None, Some(p), _) | (None, None, Some(p)) => {
-                    Some(p.display().to_string())
-                }
-                (None, None, None) => None,
-            };
-            let scene = match name {
-                Some(name) => Some((name, load_scene(scene.as_deref(), &field)?)),
-                None => None,
-            };
-            let config = BenchConfig {
-                methods: Method::parse_list(&methods)?,
-                counts,
-                seconds,
-                warmup_frames,
-                size,
-                scene,
-                seed,
-                rounds,
-                progress: !quiet,
-                frames_per_cell: frames,
-                culling: !no_cull,
+            let options = bench::compare::GateOptions {
+                tolerance: bench::compare::parse_tolerance(&tolerance)?,
+                instructions_tolerance: bench::compare::parse_tolerance(&instructions_tolerance)?,
+                normalize_by,
                 ..Default::default()
             };
-            let ctx = open(&device)?;
-            let mut progress = BarProgress::new(config.progress);
-            let Some(baseline) = compare else {
-                let (summary, frames) = bench::run(&ctx, &config, &mut progress)?;
-                bench::report::write_all(&out, &summary, &frames)?;
-                print!("{}", bench::report::markdown_table(&summary));
-                eprintln!(
-                    "wrote {}/summary.json, frames.csv, table.md, fps.svg",
-                    out.display()
-                );
-                return check_validation(&ctx);
-            };
-            let tolerance = bench::compare::parse_tolerance(&tolerance)?;
-            let baseline = bench::compare::load_baseline(&baseline)?;
-            let (comparison, summary, frames) = bench::compare::run_gate(
-                &ctx,
-                &config,
-                &baseline,
-                tolerance,
-                repeats,
-                normalize_by.as_deref(),
-                &mut progress,
-            )?;
-            bench::report::write_all(&out, &summary, &frames)?;
-            bench::report::write_comparison(&out, &comparison)?;
-            print!("{}", bench::compare::markdown(&comparison));
-            check_validation(&ctx)?;
-            if comparison.regressions > 0 {
-                return Err(Error::Regression(format!(
-                    "{} cell(s) regressed (see {}/compare.json)",
-                    comparison.regressions,
-                    out.display()
-                )));
+            let reference = [bench::compare::load_baseline(&baseline)?];
+            let runs = current
+                .iter()
+                .map(|p| bench::compare::load_baseline(p))
+                .collect::<Result<Vec<_>, _>>()?;
+            let comparison = bench::compare::compare(&reference, &runs, &options)?;
+            if let Some(dir) = &out {
+                bench::report::write_comparison(dir, &comparison)?;
             }
-            Ok(())
+            print!("{}", bench::compare::markdown(&comparison));
+            gate_verdict(&comparison, out.as_deref())
         }
         Command::Fit {
             dwi,
@@ -616,6 +662,163 @@ fn run(cli: Cli) -> Result<(), Error> {
             Ok(())
         }
     }
+}
+
+/// Exit status 3 (through Error::Regression) when a comparison found regressions.
+fn gate_verdict(
+    c: &bench::compare::Comparison,
+    out: Option<&std::path::Path>,
+) -> Result<(), Error> {
+    if c.regressions > 0 {
+        return Err(Error::Regression(format!(
+            "{} cell(s) regressed ({}){}",
+            c.regressions,
+            c.kind,
+            out.map(|d| format!(", see {}", d.display()))
+                .unwrap_or_default()
+        )));
+    }
+    Ok(())
+}
+
+fn bench_command(a: &BenchArgs) -> Result<(), Error> {
+    let name = match (&a.scene, &a.field.evals, &a.field.tensor) {
+        (Some(p), _, _) | (None, Some(p), _) | (None, None, Some(p)) => {
+            Some(p.display().to_string())
+        }
+        (None, None, None) => None,
+    };
+    let scene = match name {
+        Some(name) => Some((name, load_scene(a.scene.as_deref(), &a.field)?)),
+        None => None,
+    };
+    let config = BenchConfig {
+        methods: Method::parse_list(&a.methods)?,
+        counts: a.counts.clone(),
+        seconds: a.seconds,
+        warmup_frames: a.warmup_frames,
+        size: a.size,
+        scene,
+        seed: a.seed,
+        rounds: a.rounds,
+        progress: !a.quiet,
+        frames_per_cell: a.frames,
+        culling: !a.no_cull,
+        ..Default::default()
+    };
+    let options = bench::compare::GateOptions {
+        tolerance: bench::compare::parse_tolerance(&a.tolerance)?,
+        instructions_tolerance: bench::compare::parse_tolerance(&a.instructions_tolerance)?,
+        normalize_by: a.normalize_by.clone(),
+        ..Default::default()
+    };
+    let child_args = if a.count_instructions || a.ab.is_some() {
+        Some(a.child_args()?)
+    } else {
+        None
+    };
+    let baseline = a
+        .compare
+        .as_deref()
+        .map(bench::compare::load_baseline)
+        .transpose()?;
+    let this = std::env::current_exe().map_err(|e| Error::Usage(format!("current_exe: {e}")))?;
+
+    if let (Some(other), Some(args)) = (&a.ab, &child_args) {
+        // A/B: both builds run as children, interleaved; this process only orchestrates.
+        let plan = bench::ab::AbPlan {
+            other: other.clone(),
+            this: this.clone(),
+            args: args.clone(),
+            rounds: a.repeats,
+            dir: a.out.join("ab"),
+            count_instructions: a.count_instructions,
+        };
+        let quiet = a.quiet;
+        let runs = bench::ab::run(&plan, &mut |line| {
+            if !quiet {
+                eprintln!("{line}");
+            }
+        })?;
+        let ab = bench::ab::gate(&runs, &options)?;
+        std::fs::create_dir_all(&a.out).map_err(|e| Error::io(&a.out, e))?;
+        // The usual files describe this build's first round; its frames are the child's.
+        bench::report::write_all(&a.out, &runs.b[0], &[])?;
+        let frames_csv = plan.dir.join("b-0").join("frames.csv");
+        std::fs::copy(&frames_csv, a.out.join("frames.csv"))
+            .map_err(|e| Error::io(&frames_csv, e))?;
+        bench::report::write_named_comparison(&a.out, "ab.json", &ab)?;
+        print!("{}", bench::compare::markdown(&ab));
+        let mut regressions = ab.regressions;
+        if let Some(baseline) = &baseline {
+            let stored = bench::compare::compare(
+                std::slice::from_ref(baseline),
+                &runs.b,
+                &bench::compare::GateOptions {
+                    timing: false,
+                    ..options.clone()
+                },
+            )?;
+            bench::report::write_comparison(&a.out, &stored)?;
+            print!("\n{}", bench::compare::markdown(&stored));
+            regressions += stored.regressions;
+        }
+        if regressions > 0 {
+            return Err(Error::Regression(format!(
+                "{regressions} regression(s) (see {}/ab.json{})",
+                a.out.display(),
+                if baseline.is_some() {
+                    ", compare.json"
+                } else {
+                    ""
+                }
+            )));
+        }
+        return Ok(());
+    }
+
+    let ctx = open(&a.device)?;
+    let mut progress = BarProgress::new(config.progress);
+    let repeats = if baseline.is_some() { a.repeats } else { 1 };
+    let (mut runs, frames) = bench::compare::run_repeats(
+        &ctx,
+        &config,
+        repeats,
+        options.normalize_by.as_deref(),
+        &mut progress,
+    )?;
+    if let Some(args) = &child_args {
+        let dir = a.out.join("callgrind");
+        let mut child = vec!["bench".to_string()];
+        child.extend(args.iter().cloned());
+        child.extend([
+            "--out".into(),
+            dir.join("run").display().to_string(),
+            "--quiet".into(),
+        ]);
+        if !a.quiet {
+            eprintln!(
+                "counting instructions per frame under callgrind (slow: ~50× the frame time)"
+            );
+        }
+        let counted = bench::instructions::count(&this, &child, &dir)?;
+        let env = bench::instructions::CountEnvironment::current(&ctx.info.driver, &ctx.info.name);
+        bench::instructions::attach(&mut runs[0], &counted, env);
+    }
+    bench::report::write_all(&a.out, &runs[0], &frames)?;
+    let Some(baseline) = baseline else {
+        print!("{}", bench::report::markdown_table(&runs[0]));
+        eprintln!(
+            "wrote {}/summary.json, frames.csv, table.md, fps.svg",
+            a.out.display()
+        );
+        return check_validation(&ctx);
+    };
+    let comparison = bench::compare::compare(std::slice::from_ref(&baseline), &runs, &options)?;
+    bench::report::write_comparison(&a.out, &comparison)?;
+    print!("{}", bench::compare::markdown(&comparison));
+    check_validation(&ctx)?;
+    gate_verdict(&comparison, Some(&a.out))
 }
 
 fn main() -> ExitCode {

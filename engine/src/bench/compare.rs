@@ -1,12 +1,14 @@
-//! The perf-regression gate: a bench run compared with a stored `summary.json`.
+//! The perf-regression gate: bench runs compared with reference runs — a stored
+//! `summary.json`, or another build's runs from the same sitting (`bench::ab`).
 //!
-//! Deterministic counters (fragment and vertex invocations per frame for the same scene and
-//! camera path, i.e. a `--frames` run) are compared exactly. Timing only statistically: the
-//! current build is run several times (each run interleaves its methods), each run gives a
-//! ratio of GPU ms p50 to the baseline's, and the gate trips only when a distribution-free
-//! confidence interval of the median ratio lies wholly beyond the tolerance. Optionally the
-//! ratios are normalised by a reference method measured in the same run (`--normalize-by
-//! boxes`), which cancels the speed of the machine.
+//! Three signals. Deterministic counters (fragment and vertex invocations per frame for the
+//! same scene and camera path, i.e. a `--frames` run) are compared exactly. Instructions per
+//! frame (callgrind on lavapipe, `bench::instructions`) within a tight tolerance, and only when
+//! both were counted in the same environment. Timing only statistically: each current run
+//! gives a ratio of GPU ms p50 to its reference, and the gate trips only when a
+//! distribution-free confidence interval of the median ratio lies wholly beyond the tolerance.
+//! Timings from a stored baseline are machine-bound (methods do not scale alike across CPUs of
+//! one kind); the A/B sitting is what CI trusts.
 
 use serde::Serialize;
 
@@ -21,6 +23,9 @@ pub struct CellComparison {
     pub fragments: Option<f64>,
     pub baseline_vertices: Option<f64>,
     pub vertices: Option<f64>,
+    /// CPU instructions per frame (callgrind on lavapipe), when both sides were counted.
+    pub baseline_instructions: Option<f64>,
+    pub instructions: Option<f64>,
     /// Median over runs of (this run's GPU ms p50 / the baseline's), normalised if asked.
     pub ratio_median: Option<f64>,
     /// Confidence interval of the median ratio (order statistics of the runs).
@@ -33,14 +38,46 @@ pub struct CellComparison {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Comparison {
+    /// What was compared with what: `stored baseline` or `A/B`.
+    pub kind: String,
     pub tolerance: f64,
-    /// Why timing was not compared (different CPU count or rasterizer threads: lavapipe's
-    /// methods scale differently with threads, so even normalised ratios move), if so.
+    pub instructions_tolerance: f64,
+    /// Why timing was not compared (different CPU count or rasterizer threads, or exact
+    /// signals only were asked for), if so.
     pub timing_skipped: Option<String>,
+    /// Why instructions were not compared (not counted on both sides, or counted in different
+    /// environments), if so.
+    pub instructions_skipped: Option<String>,
     pub runs: usize,
     pub normalize_by: Option<String>,
     pub cells: Vec<CellComparison>,
     pub regressions: usize,
+}
+
+/// What a comparison looks at and how strictly.
+#[derive(Debug, Clone)]
+pub struct GateOptions {
+    /// How much slower (GPU ms p50) a cell may be before the whole interval counts.
+    pub tolerance: f64,
+    /// How many more instructions per frame a cell may execute.
+    pub instructions_tolerance: f64,
+    pub normalize_by: Option<String>,
+    /// Compare timings at all (false: only counters and instructions, the exact signals).
+    pub timing: bool,
+    /// `stored baseline` or `A/B`, for the report.
+    pub kind: String,
+}
+
+impl Default for GateOptions {
+    fn default() -> Self {
+        GateOptions {
+            tolerance: 0.10,
+            instructions_tolerance: 0.01,
+            normalize_by: None,
+            timing: true,
+            kind: "stored baseline".into(),
+        }
+    }
 }
 
 /// Confidence interval of the median from order statistics: the widest symmetric pair
@@ -121,29 +158,60 @@ fn check_comparable(baseline: &BenchSummary, run: &BenchSummary) -> Result<()> {
     }
 }
 
+/// Compares `current` runs with `reference` runs: one stored baseline (broadcast to every
+/// current run), or as many reference runs as current ones, paired in order (an A/B sitting:
+/// ratio i is current i over reference i, measured minutes apart).
 pub fn compare(
-    baseline: &BenchSummary,
-    runs: &[BenchSummary],
-    tolerance: f64,
-    normalize_by: Option<&str>,
+    reference: &[BenchSummary],
+    current: &[BenchSummary],
+    options: &GateOptions,
 ) -> Result<Comparison> {
-    let first = runs
+    let first = current
         .first()
         .ok_or_else(|| Error::Usage("compare: no runs".into()))?;
-    for r in runs {
+    let baseline = reference
+        .first()
+        .ok_or_else(|| Error::Usage("compare: no baseline".into()))?;
+    if reference.len() != 1 && reference.len() != current.len() {
+        return Err(Error::Usage(format!(
+            "compare: {} reference runs for {} current ones (one, or one per run)",
+            reference.len(),
+            current.len()
+        )));
+    }
+    for s in reference.iter().chain(current) {
+        check_figures(s)?;
+    }
+    for r in current {
         check_comparable(baseline, r)?;
     }
-    let timing_skipped =
+    let normalize_by = options.normalize_by.as_deref();
+    let timing_skipped = if !options.timing {
+        Some("exact signals only (counters and instructions) were asked for".to_string())
+    } else {
         (baseline.cpus != first.cpus || baseline.threads != first.threads).then(|| {
             format!(
                 "the baseline ran with {} CPUs and LP_NUM_THREADS {:?}, this run with {} and {:?}; \
                  only the counters are compared",
                 baseline.cpus, baseline.threads, first.cpus, first.threads
             )
-        });
+        })
+    };
+    let instructions_skipped = match (
+        &baseline.instructions_environment,
+        &first.instructions_environment,
+    ) {
+        (Some(a), Some(b)) => a.mismatch(b).map(|why| {
+            format!("counted in different environments ({why}); instructions are not compared")
+        }),
+        (None, Some(_)) => Some("the baseline (reference) has no instruction counts".into()),
+        (Some(_), None) => Some("this run has no instruction counts".into()),
+        (None, None) => Some("no instruction counts (bench --count-instructions)".into()),
+    };
     let mut cells = Vec::new();
     for cur in &first.cells {
         let base = find(baseline, &cur.method, cur.count);
+        let counted = instructions_skipped.is_none();
         let mut c = CellComparison {
             method: cur.method.clone(),
             count: cur.count,
@@ -151,17 +219,21 @@ pub fn compare(
             fragments: cur.fragments_per_frame,
             baseline_vertices: base.and_then(|b| b.vertices_per_frame),
             vertices: cur.vertices_per_frame,
+            baseline_instructions: base
+                .and_then(|b| b.instructions_per_frame)
+                .filter(|_| counted),
+            instructions: cur.instructions_per_frame.filter(|_| counted),
             ratio_median: None,
             ratio_ci: None,
             ci_level: None,
             verdict: "ok".into(),
             regression: false,
         };
-        let Some(base) = base else {
+        if base.is_none() {
             c.verdict = "missing".into();
             cells.push(c);
             continue;
-        };
+        }
         // Counters: exact (lavapipe's are deterministic for a fixed camera path).
         let more = |a: Option<f64>, b: Option<f64>| match (a, b) {
             (Some(cur), Some(base)) => (cur - base) / base.max(1.0),
@@ -169,18 +241,23 @@ pub fn compare(
         };
         let df = more(c.fragments, c.baseline_fragments);
         let dv = more(c.vertices, c.baseline_vertices);
-        if df > 1e-9 || dv > 1e-9 {
+        let di = more(c.instructions, c.baseline_instructions);
+        let itol = options.instructions_tolerance;
+        if df > 1e-9 || dv > 1e-9 || di > itol {
             c.verdict = format!(
-                "more-work (fragments {:+.2} %, vertices {:+.2} %)",
+                "more-work (fragments {:+.2} %, vertices {:+.2} %, instructions {:+.2} %)",
                 df * 100.0,
-                dv * 100.0
+                dv * 100.0,
+                di * 100.0
             );
             c.regression = true;
-        } else if df < -1e-9 || dv < -1e-9 {
+        } else if df < -1e-9 || dv < -1e-9 || di < -itol {
             c.verdict = format!(
-                "less-work (fragments {:+.2} %, vertices {:+.2} %): update the baseline",
+                "less-work (fragments {:+.2} %, vertices {:+.2} %, instructions {:+.2} %): \
+                 update the baseline",
                 df * 100.0,
-                dv * 100.0
+                dv * 100.0,
+                di * 100.0
             );
         }
         if normalize_by == Some(cur.method.as_str()) {
@@ -195,13 +272,20 @@ pub fn compare(
             continue;
         }
         let p50 = |cell: Option<&CellResult>| cell.and_then(|c| c.gpu_ms.map(|g| g.p50));
-        let mut ratios: Vec<f64> = runs
+        let mut ratios: Vec<f64> = current
             .iter()
-            .filter_map(|run| {
-                let mut r = p50(find(run, &cur.method, cur.count))? / p50(Some(base))?;
-                if let Some(reference) = normalize_by {
-                    let cur_ref = p50(find(run, reference, cur.count))?;
-                    let base_ref = p50(find(baseline, reference, cur.count))?;
+            .enumerate()
+            .filter_map(|(i, run)| {
+                let reference_run = if reference.len() == 1 {
+                    baseline
+                } else {
+                    &reference[i]
+                };
+                let mut r = p50(find(run, &cur.method, cur.count))?
+                    / p50(find(reference_run, &cur.method, cur.count))?;
+                if let Some(m) = normalize_by {
+                    let cur_ref = p50(find(run, m, cur.count))?;
+                    let base_ref = p50(find(reference_run, m, cur.count))?;
                     r /= cur_ref / base_ref;
                 }
                 r.is_finite().then_some(r)
@@ -214,15 +298,20 @@ pub fn compare(
             c.ratio_median = Some(median);
             c.ratio_ci = Some([lo, hi]);
             c.ci_level = Some(level);
-            if lo > 1.0 + tolerance {
-                c.verdict = format!(
+            if lo > 1.0 + options.tolerance {
+                let slower = format!(
                     "slower: {:+.1} % (interval {:+.1} … {:+.1} %)",
                     (median - 1.0) * 100.0,
                     (lo - 1.0) * 100.0,
                     (hi - 1.0) * 100.0
                 );
+                c.verdict = if c.regression {
+                    format!("{}; {slower}", c.verdict)
+                } else {
+                    slower
+                };
                 c.regression = true;
-            } else if hi < 1.0 - tolerance && !c.regression {
+            } else if hi < 1.0 - options.tolerance && !c.regression {
                 c.verdict = format!("faster: {:+.1} %", (median - 1.0) * 100.0);
             }
         }
@@ -230,21 +319,68 @@ pub fn compare(
     }
     let regressions = cells.iter().filter(|c| c.regression).count();
     Ok(Comparison {
-        tolerance,
+        kind: options.kind.clone(),
+        tolerance: options.tolerance,
+        instructions_tolerance: options.instructions_tolerance,
         timing_skipped,
-        runs: runs.len(),
+        instructions_skipped,
+        runs: current.len(),
         normalize_by: normalize_by.map(str::to_string),
         cells,
         regressions,
     })
 }
 
+/// Refuses summaries that cannot gate anything: no cells, or figures that are not positive
+/// and finite (a hand-edited or truncated baseline), naming the field.
+pub fn check_figures(s: &BenchSummary) -> Result<()> {
+    let bad = |what: String| {
+        Err(Error::Usage(format!(
+            "a bench summary cannot be compared: {what}"
+        )))
+    };
+    if s.cells.is_empty() {
+        return bad("it has no cells".into());
+    }
+    for c in &s.cells {
+        let name = format!("cell {} × {}", c.method, c.count);
+        if let Some(g) = &c.gpu_ms {
+            for (k, v) in [
+                ("mean", g.mean),
+                ("p50", g.p50),
+                ("p95", g.p95),
+                ("p99", g.p99),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return bad(format!("{name}: gpu_ms.{k} = {v} (must be > 0 and finite)"));
+                }
+            }
+        }
+        for (k, v) in [
+            ("fragments_per_frame", c.fragments_per_frame),
+            ("vertices_per_frame", c.vertices_per_frame),
+            ("instructions_per_frame", c.instructions_per_frame),
+        ] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v >= 0.0) {
+                    return bad(format!("{name}: {k} = {v} (must be ≥ 0 and finite)"));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// A Markdown table of the comparison.
 pub fn markdown(c: &Comparison) -> String {
     let mut s = format!(
-        "Perf gate: {} run(s), tolerance {:.0} %{}\n\n| method | glyphs | fragments/frame | GPU ratio (median, interval) | verdict |\n|---|---:|---:|---:|---|\n",
+        "Perf gate ({}): {} run(s), timing tolerance {:.0} %, instructions tolerance {:.1} %{}\n\n\
+         | method | glyphs | fragments/frame (stamps × 16) | instructions/frame (baseline → now) | GPU ratio (median, interval) | verdict |\n\
+         |---|---:|---:|---:|---:|---|\n",
+        c.kind,
         c.runs,
         c.tolerance * 100.0,
+        c.instructions_tolerance * 100.0,
         c.normalize_by
             .as_ref()
             .map(|m| format!(", normalised by {m}"))
@@ -253,18 +389,28 @@ pub fn markdown(c: &Comparison) -> String {
     if let Some(why) = &c.timing_skipped {
         s = format!("{s}\nTiming not compared: {why}.\n\n");
     }
+    if let Some(why) = &c.instructions_skipped {
+        s = format!("{s}\nInstructions not compared: {why}.\n\n");
+    }
     for cell in &c.cells {
         let ratio = match (cell.ratio_median, cell.ratio_ci) {
             (Some(m), Some([lo, hi])) => format!("{m:.3} ({lo:.3} … {hi:.3})"),
             _ => "–".into(),
         };
+        let instructions = match (cell.baseline_instructions, cell.instructions) {
+            (Some(a), Some(b)) => {
+                format!("{:.4e} → {:.4e} ({:+.2} %)", a, b, (b / a - 1.0) * 100.0)
+            }
+            _ => "–".into(),
+        };
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} |\n",
             cell.method,
             cell.count,
             cell.fragments
                 .map(|f| format!("{f:.0}"))
                 .unwrap_or_default(),
+            instructions,
             ratio,
             cell.verdict
         ));
@@ -295,17 +441,15 @@ pub fn load_baseline(path: &std::path::Path) -> Result<BenchSummary> {
         .map_err(|e| Error::input(path, format!("not a glyphmarch bench summary.json: {e}")))
 }
 
-/// Runs `config` `repeats` times and compares the runs with `baseline`. Returns the
-/// comparison and the first run (for the usual output files).
-pub fn run_gate(
+/// Runs `config` `repeats` times. Returns the runs (the first one carries the usual output
+/// files' frames).
+pub fn run_repeats(
     ctx: &std::sync::Arc<crate::vk::Context>,
     config: &super::BenchConfig,
-    baseline: &BenchSummary,
-    tolerance: f64,
     repeats: u32,
     normalize_by: Option<&str>,
     progress: &mut dyn super::Progress,
-) -> Result<(Comparison, BenchSummary, Vec<super::FrameSample>)> {
+) -> Result<(Vec<BenchSummary>, Vec<super::FrameSample>)> {
     if let Some(m) = normalize_by {
         if !config.methods.iter().any(|x| x.name() == m) {
             return Err(Error::Usage(format!(
@@ -313,17 +457,19 @@ pub fn run_gate(
             )));
         }
     }
+    if repeats == 0 {
+        return Err(Error::Usage("--repeats must be at least 1".into()));
+    }
     let mut runs = Vec::new();
     let mut first_frames = Vec::new();
-    for i in 0..repeats.max(1) {
+    for i in 0..repeats {
         let (summary, frames) = super::run(ctx, config, progress)?;
         if i == 0 {
             first_frames = frames;
         }
         runs.push(summary);
     }
-    let comparison = compare(baseline, &runs, tolerance, normalize_by)?;
-    Ok((comparison, runs.swap_remove(0), first_frames))
+    Ok((runs, first_frames))
 }
 
 #[cfg(test)]

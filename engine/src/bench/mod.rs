@@ -1,7 +1,9 @@
 //! The experiment runners and their reports: frames in flight → per-frame samples →
 //! statistics → summary.json / frames.csv / table.md / fps.svg.
 
+pub mod ab;
 pub mod compare;
+pub mod instructions;
 pub mod progress;
 pub mod report;
 pub mod runner;

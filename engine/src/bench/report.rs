@@ -11,16 +11,26 @@ use crate::error::{Error, Result};
 pub fn write_all(dir: &Path, summary: &BenchSummary, frames: &[FrameSample]) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     write_json(&dir.join("summary.json"), summary)?;
-    write_csv(&dir.join("frames.csv"), frames)?;
+    write_csv(&dir.join("frames.csv"), summary, frames)?;
     let table = markdown_table(summary);
     let path = dir.join("table.md");
     std::fs::write(&path, table).map_err(|e| Error::io(&path, e))?;
     write_plot(&dir.join("fps.svg"), summary)
 }
 
-/// The perf gate's result: compare.json.
+/// The perf gate's result against a stored baseline: compare.json.
 pub fn write_comparison(dir: &Path, comparison: &super::compare::Comparison) -> Result<()> {
-    let path = dir.join("compare.json");
+    write_named_comparison(dir, "compare.json", comparison)
+}
+
+/// A gate result under another name (ab.json for an A/B sitting).
+pub fn write_named_comparison(
+    dir: &Path,
+    name: &str,
+    comparison: &super::compare::Comparison,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let path = dir.join(name);
     let text = serde_json::to_string_pretty(comparison)
         .map_err(|e| Error::input(&path, format!("serialising: {e}")))?;
     std::fs::write(&path, text + "\n").map_err(|e| Error::io(&path, e))
@@ -32,7 +42,9 @@ fn write_json(path: &Path, summary: &BenchSummary) -> Result<()> {
     std::fs::write(path, text + "\n").map_err(|e| Error::io(path, e))
 }
 
-fn write_csv(path: &Path, frames: &[FrameSample]) -> Result<()> {
+/// One row per frame; the last column repeats the frame's cell's `instructions_per_frame`
+/// (callgrind counts whole slices of frames, not single frames; empty when not counted).
+fn write_csv(path: &Path, summary: &BenchSummary, frames: &[FrameSample]) -> Result<()> {
     let mut w = csv::Writer::from_path(path).map_err(|e| Error::input(path, e.to_string()))?;
     let opt = |v: Option<u64>| v.map(|x| x.to_string()).unwrap_or_default();
     w.write_record([
@@ -44,6 +56,7 @@ fn write_csv(path: &Path, frames: &[FrameSample]) -> Result<()> {
         "fragments",
         "vertices",
         "clipping_primitives",
+        "instructions_per_frame",
     ])
     .map_err(|e| Error::input(path, e.to_string()))?;
     for f in frames {
@@ -56,6 +69,13 @@ fn write_csv(path: &Path, frames: &[FrameSample]) -> Result<()> {
             opt(f.fragments),
             opt(f.vertices),
             opt(f.clipping_primitives),
+            summary
+                .cells
+                .iter()
+                .find(|c| c.method == f.method && c.count == f.count)
+                .and_then(|c| c.instructions_per_frame)
+                .map(|i| format!("{i:.0}"))
+                .unwrap_or_default(),
         ])
         .map_err(|e| Error::input(path, e.to_string()))?;
     }

@@ -93,6 +93,10 @@ pub struct CellResult {
     pub bytes_per_glyph: usize,
     /// GPU bytes shared by all glyphs of the method (sphere mesh, box indices).
     pub shared_bytes: usize,
+    /// CPU instructions per timed frame on lavapipe, counted by callgrind
+    /// (`bench --count-instructions`; see `bench::instructions`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instructions_per_frame: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -117,6 +121,34 @@ pub struct BenchSummary {
     pub culling: bool,
     pub scene: String,
     pub cells: Vec<CellResult>,
+    /// The build that ran (`git rev-parse HEAD` when it was compiled, else "unknown").
+    #[serde(default)]
+    pub build: Option<BuildInfo>,
+    /// What the cells' `instructions_per_frame` depend on, when they were counted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instructions_environment: Option<super::instructions::CountEnvironment>,
+}
+
+/// Which build produced a result.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct BuildInfo {
+    pub commit: String,
+    /// `release` or `debug`.
+    pub profile: String,
+}
+
+impl BuildInfo {
+    pub fn current() -> Self {
+        BuildInfo {
+            commit: env!("GLYPHMARCH_COMMIT").to_string(),
+            profile: if cfg!(debug_assertions) {
+                "debug"
+            } else {
+                "release"
+            }
+            .to_string(),
+        }
+    }
 }
 
 /// Reports progress; the runner calls it after every frame.
@@ -179,6 +211,7 @@ pub fn run(
     progress.start(total);
     let rounds = config.rounds.max(1);
     let mut ring = FrameRing::new(ctx, config.frames_in_flight, "bench")?;
+    let mut slice_log = super::instructions::SliceLog::from_env()?;
     let mut cells_out = Vec::new();
     let mut frames_out = Vec::new();
     for (count, scene) in scenes {
@@ -237,6 +270,9 @@ pub fn run(
                 let mut pending: Vec<(u64, f64)> = Vec::new();
                 let mut finished = Vec::new();
                 let anim0 = cell.anim_time;
+                // Under callgrind (bench --count-instructions) the counters are zeroed here
+                // and dumped once this slice's frames are done: only the frames count.
+                super::instructions::zero_marker();
                 // With a fixed frame count, this slice's share of it (the last slice takes the
                 // remainder).
                 let quota = config.frames_per_cell.map(|n| {
@@ -274,6 +310,10 @@ pub fn run(
                 }
                 finished.extend(ring.drain()?);
                 let wall = start.elapsed().as_secs_f64();
+                super::instructions::dump_marker();
+                if slice_log.active() {
+                    slice_log.record(&cell.method.name(), count, pending.len())?;
+                }
                 // The last frame's period ends when the device has finished it.
                 if let Some(&mut (_, ref mut cpu)) = pending.last_mut() {
                     *cpu = last.elapsed().as_secs_f64() * 1e3;
@@ -301,7 +341,7 @@ pub fn run(
             }
         }
         for cell in cells {
-            cells_out.push(summarize_cell(&cell));
+            cells_out.push(summarize_cell(&cell, config.size));
             frames_out.extend(cell.samples);
         }
     }
@@ -329,6 +369,8 @@ pub fn run(
             None => format!("tensor_grid seed {} spacing 1 scale 0.9", config.seed),
         },
         cells: cells_out,
+        build: Some(BuildInfo::current()),
+        instructions_environment: None,
     };
     Ok((summary, frames_out))
 }
@@ -343,8 +385,9 @@ fn mean_of(values: impl Iterator<Item = Option<u64>>) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<u64>() as f64 / v.len() as f64)
 }
 
-fn summarize_cell(cell: &Cell) -> CellResult {
+fn summarize_cell(cell: &Cell, size: (u32, u32)) -> CellResult {
     let s = &cell.samples;
+    let _ = size;
     let shared_bytes = match cell.method {
         Method::Sdf(_) | Method::Analytic | Method::Boxes | Method::Superquadric { .. } => 36 * 2,
         // Vertices (3×f32) and indices (u32) of the shared sphere, F = 2V − 4 triangles.
@@ -371,5 +414,6 @@ fn summarize_cell(cell: &Cell) -> CellResult {
         clipping_primitives_per_frame: mean_of(s.iter().map(|f| f.clipping_primitives)),
         bytes_per_glyph: ELLIPSOID_INSTANCE_BYTES,
         shared_bytes,
+        instructions_per_frame: None,
     }
 }
