@@ -7,5 +7,6 @@
 
 pub mod hull;
 pub mod repulsion;
+pub mod vertex_cache;
 
 pub use repulsion::{repulsion_sphere, MeshError, SphereMesh};

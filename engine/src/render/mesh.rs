@@ -33,6 +33,13 @@ impl MeshPass {
     pub fn new(ctx: &Arc<Context>, sphere_vertices: u32, attachments: Attachments) -> Result<Self> {
         let sphere = repulsion_sphere(sphere_vertices as usize, SPHERE_SEED)
             .map_err(|e| Error::Usage(format!("poly{sphere_vertices}: {e}")))?;
+        // Triangles in vertex-cache order, vertices in first-use order (mesh::vertex_cache).
+        let (sphere_indices, old_of_new) =
+            crate::mesh::vertex_cache::optimize(&sphere.indices, sphere.vertices.len());
+        let sphere_vertices_ordered: Vec<[f32; 3]> = old_of_new
+            .iter()
+            .map(|&old| sphere.vertices[old as usize])
+            .collect();
         let bindings = [
             vk::VertexInputBindingDescription {
                 binding: 0,
@@ -69,20 +76,20 @@ impl MeshPass {
         let vertices = upload_device_local(
             ctx,
             &format!("sphere{sphere_vertices} vertices"),
-            bytemuck::cast_slice(&sphere.vertices),
+            bytemuck::cast_slice(&sphere_vertices_ordered),
             vk::BufferUsageFlags::VERTEX_BUFFER,
         )?;
         let indices = upload_device_local(
             ctx,
             &format!("sphere{sphere_vertices} indices"),
-            bytemuck::cast_slice(&sphere.indices),
+            bytemuck::cast_slice(&sphere_indices),
             vk::BufferUsageFlags::INDEX_BUFFER,
         )?;
         Ok(MeshPass {
             pipeline,
             vertices,
             indices,
-            index_count: sphere.indices.len() as u32,
+            index_count: sphere_indices.len() as u32,
             vertex_count: sphere.vertices.len() as u32,
         })
     }
