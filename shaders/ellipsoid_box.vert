@@ -2,14 +2,24 @@
 // Box proxy of one ellipsoid: 8 corners (index buffer of 12 triangles), oriented and sized to
 // the glyph so few empty pixels are covered. Everything per glyph that the fragment shader
 // needs is computed here once and passed flat, so fragments do no per-glyph set-up.
-#include "common/frame.glsl"
 #include "common/glyph.glsl"
-
+#ifdef LISTED_INSTANCES
+// The raster half of the `splat` hybrid: instance i is glyph list[i] of the records buffer,
+// as the splat pass listed it.
+#include "common/frame.glsl"
+vec3 in_center;
+float in_radius;
+uvec2 in_ratios;
+uvec2 in_rotation;
+vec4 in_color;
+#else
+#include "common/frame.glsl"
 layout(location = 0) in vec3 in_center;
 layout(location = 1) in float in_radius;
 layout(location = 2) in uvec2 in_ratios;
 layout(location = 3) in uvec2 in_rotation;
 layout(location = 4) in vec4 in_color;
+#endif
 
 layout(location = 0) out vec3 v_local;
 layout(location = 1) flat out vec3 v_eye_local;
@@ -27,6 +37,14 @@ layout(location = 6) flat out mat3 v_to_world;  // glyph frame -> world, for deb
 const float BOX_MARGIN = 1.02;
 
 void main() {
+#ifdef LISTED_INSTANCES
+    InstanceRecord record = frame.splat.instances.g[frame.splat.raster.list[gl_InstanceIndex]];
+    in_center = record.center;
+    in_radius = record.radius;
+    in_ratios = uvec2(record.ratios & 0xFFFFu, record.ratios >> 16);
+    in_rotation = uvec2(record.rot_lo, record.rot_hi);
+    in_color = unpackUnorm4x8(record.color);
+#endif
     mat3 R = rotation_matrix(unpack_rotation(in_rotation));
     vec3 radii = unpack_radii(in_radius, in_ratios);
     vec3 half_size = radii * BOX_MARGIN;

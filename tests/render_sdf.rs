@@ -1,4 +1,4 @@
-//! SDF (and analytic) ellipsoids on lavapipe against the exact CPU ray caster: coverage, depth, and which
+//! SDF, analytic and splat ellipsoids on lavapipe against the exact CPU ray caster: coverage, depth, and which
 //! surface wins where glyphs intersect. Validation on, zero messages asserted.
 
 mod common;
@@ -40,10 +40,29 @@ struct Report {
     iou: f64,
 }
 
-/// Checks the scene with the SDF method and with the exact analytic method.
+/// Checks the scene with the SDF method, the exact analytic method, and both compute
+/// visibility paths (`splat`, `splat:march=sdf`), against the same CPU ray caster.
 fn check(name: &str, json: &str) -> Report {
     let sdf = check_method(name, json, Method::Sdf(SdfSettings::default()));
     let analytic = check_method(&format!("{name}_analytic"), json, Method::Analytic);
+    let splat = check_method(&format!("{name}_splat"), json, "splat".parse().unwrap());
+    let splat_sdf = check_method(
+        &format!("{name}_splat_sdf"),
+        json,
+        "splat:march=sdf".parse().unwrap(),
+    );
+    assert!(
+        splat.iou >= analytic.iou - 1e-3,
+        "{name}: splat covers worse than analytic ({} vs {})",
+        splat.iou,
+        analytic.iou
+    );
+    assert!(
+        splat_sdf.iou >= sdf.iou - 2e-3,
+        "{name}: splat:march=sdf covers worse than sdf ({} vs {})",
+        splat_sdf.iou,
+        sdf.iou
+    );
     assert!(
         analytic.iou >= sdf.iou - 1e-3,
         "{name}: the exact method covers worse than sdf"

@@ -1,5 +1,5 @@
 //! Numerical stability at the extremes (issue: speed against accuracy). Every case renders
-//! with every glyph method on lavapipe, validation on, and asserts: no NaN/Inf in colour, depth
+//! with every glyph method (the compute `splat` paths included) on lavapipe, validation on, and asserts: no NaN/Inf in colour, depth
 //! or normals; coverage within tolerance of the exact image with every mismatch on the exact
 //! silhouette (no holes, no speckles); a bounded number of marching steps.
 //!
@@ -13,6 +13,7 @@ use glam::{DMat3, DQuat, DVec3, Vec3};
 use glyphmarch::accuracy::exact::ExactHit;
 use glyphmarch::accuracy::{compare, Reference, Truth};
 use glyphmarch::render::Attachments;
+use glyphmarch::render::SplatMarch;
 use glyphmarch::scene::Cone;
 use glyphmarch::{Camera, Ellipsoid, Method, Renderer, Scene, SdfSettings};
 
@@ -477,6 +478,8 @@ fn stability_at_the_extremes() {
         ("sdf", Method::Sdf(SdfSettings::default())),
         ("analytic", Method::Analytic),
         ("poly200", Method::Poly(200)),
+        ("splat", "splat".parse().unwrap()),
+        ("splat:sdf", "splat:march=sdf".parse().unwrap()),
     ];
     let mut failures = Vec::new();
     for case in &cases {
@@ -503,6 +506,8 @@ fn stability_at_the_extremes() {
             let min_iou = match method {
                 Method::Sdf(_) => case.tol.sdf_iou,
                 Method::Analytic => case.tol.analytic_iou,
+                Method::Splat(s) if s.march == SplatMarch::Sdf => case.tol.sdf_iou,
+                Method::Splat(_) => case.tol.analytic_iou,
                 _ => case.tol.poly_iou,
             };
             let line = format!(
@@ -529,7 +534,9 @@ fn stability_at_the_extremes() {
             if min_iou == 0.0 && row.extra_px > 0 {
                 bad.push("draws pixels where it should draw none");
             }
-            let marches = matches!(method, Method::Sdf(_)) || !case.cones.is_empty();
+            let marches = matches!(method, Method::Sdf(_))
+                || matches!(method, Method::Splat(s) if s.march == SplatMarch::Sdf)
+                || !case.cones.is_empty();
             if marches && row.steps.mean > case.tol.sdf_mean_steps {
                 bad.push("too many marching steps");
             }

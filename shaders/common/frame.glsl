@@ -1,9 +1,16 @@
 // Push constants shared by every glyph pipeline (engine: scene::camera::FrameConstants).
 // Positions are relative to the scene origin chosen on the CPU in f64, so scenes far from the
 // world origin keep f32 precision near the camera.
+#ifdef SPLAT_PARAMS
+#include "common/glyph.glsl"
+#include "common/splat.glsl"
+#endif
 layout(push_constant) uniform Frame {
     mat4 view_proj;   // reversed-Z, infinite far plane: depth = near / view distance
     vec4 eye_near;    // xyz eye, w near-plane distance
     vec4 forward;     // xyz unit view direction
     vec4 background;  // rgb background colour, a: pixels per world unit at distance 1
+#ifdef SPLAT_PARAMS
+    SplatParams splat; // the compute visibility path's parameters
+#endif
 } frame;

@@ -1,3 +1,5 @@
+#ifndef COMMON_GLYPH_GLSL
+#define COMMON_GLYPH_GLSL
 // Decoding of the 32-byte ellipsoid instance record (engine: scene::glyph::EllipsoidInstance).
 
 // "Smallest three" quaternion in 64 bits (words: lo, hi): index << 62 | a << 40 | b << 20 | c,
@@ -32,3 +34,4 @@ mat3 rotation_matrix(vec4 q) {
         2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z + w * x),
         2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y));
 }
+#endif  // COMMON_GLYPH_GLSL

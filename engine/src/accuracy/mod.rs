@@ -248,6 +248,7 @@ pub fn setting_label(method: Method) -> String {
         Method::Superquadric { gamma_x100 } => format!("gamma={}", gamma_x100 as f64 / 100.0),
         Method::Poly(n) => format!("vertices={n}"),
         Method::PolyAuto => "vertices=auto(~2 px spacing)".into(),
+        Method::Splat(s) => s.label(),
     }
 }
 

@@ -94,7 +94,7 @@ pub struct ProxyPass {
     pub shader: ProxyShader,
 }
 
-fn sdf_constants(settings: SdfSettings) -> Vec<SpecValue> {
+pub(crate) fn sdf_constants(settings: SdfSettings) -> Vec<SpecValue> {
     vec![
         SpecValue::U32(settings.max_steps),
         SpecValue::F32(settings.hit_eps),

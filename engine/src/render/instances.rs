@@ -50,12 +50,16 @@ impl InstanceBuffer {
         if records.is_empty() {
             return Ok(None);
         }
-        let buffer = upload_device_local(
-            ctx,
-            name,
-            bytemuck::cast_slice(records),
-            vk::BufferUsageFlags::VERTEX_BUFFER,
-        )?;
+        // Where the device has buffer device addresses, the records are also readable as a
+        // storage buffer: the compute visibility path (`splat`) reads them that way.
+        let usage = if ctx.info.compute_visibility {
+            vk::BufferUsageFlags::VERTEX_BUFFER
+                | vk::BufferUsageFlags::STORAGE_BUFFER
+                | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS
+        } else {
+            vk::BufferUsageFlags::VERTEX_BUFFER
+        };
+        let buffer = upload_device_local(ctx, name, bytemuck::cast_slice(records), usage)?;
         Ok(Some(InstanceBuffer {
             buffer,
             count: records.len() as u32,
@@ -95,8 +99,10 @@ pub fn upload_device_local(
                 vk::AccessFlags2::TRANSFER_WRITE,
             ),
             (
-                vk::PipelineStageFlags2::VERTEX_INPUT,
-                vk::AccessFlags2::VERTEX_ATTRIBUTE_READ | vk::AccessFlags2::INDEX_READ,
+                vk::PipelineStageFlags2::VERTEX_INPUT | vk::PipelineStageFlags2::ALL_COMMANDS,
+                vk::AccessFlags2::VERTEX_ATTRIBUTE_READ
+                    | vk::AccessFlags2::INDEX_READ
+                    | vk::AccessFlags2::SHADER_STORAGE_READ,
             ),
         );
     })?;

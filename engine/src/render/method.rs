@@ -147,6 +147,79 @@ impl SdfSettings {
     }
 }
 
+/// How the compute visibility path tests a pixel against a glyph.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum SplatMarch {
+    /// Exact ray–ellipsoid intersection (the `analytic` method's test).
+    Analytic,
+    /// The paper's sphere tracing of the SDF, with `sdf`'s default settings.
+    Sdf,
+}
+
+/// Settings of the `splat` method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct SplatSettings {
+    pub march: SplatMarch,
+    /// Glyphs whose bounding rectangle covers more pixels than this are drawn as box proxies
+    /// in the same frame instead (one invocation per glyph would serialise them).
+    pub max_area_px: u32,
+}
+
+impl Default for SplatSettings {
+    fn default() -> Self {
+        SplatSettings {
+            march: SplatMarch::Analytic,
+            max_area_px: 4096,
+        }
+    }
+}
+
+impl SplatSettings {
+    /// Parses `march=analytic|sdf:max=PIXELS` (the part after `splat:`).
+    pub fn parse(opts: &str) -> Result<Self, Error> {
+        let mut s = SplatSettings::default();
+        for pair in opts.split(':').filter(|p| !p.is_empty()) {
+            let bad = || {
+                Error::Usage(format!(
+                    "splat setting {pair:?}: expected march=analytic|sdf or max=PIXELS \
+                     (1..=16777216, the largest bounding rectangle splatted)"
+                ))
+            };
+            let (k, v) = pair.split_once('=').ok_or_else(bad)?;
+            match k {
+                "march" => {
+                    s.march = match v {
+                        "analytic" => SplatMarch::Analytic,
+                        "sdf" => SplatMarch::Sdf,
+                        _ => return Err(bad()),
+                    }
+                }
+                "max" => {
+                    s.max_area_px = v
+                        .parse()
+                        .ok()
+                        .filter(|n| (1..=1 << 24).contains(n))
+                        .ok_or_else(bad)?
+                }
+                _ => return Err(bad()),
+            }
+        }
+        Ok(s)
+    }
+
+    /// A stable label of the settings.
+    pub fn label(&self) -> String {
+        format!(
+            "march={},max={}",
+            match self.march {
+                SplatMarch::Analytic => "analytic",
+                SplatMarch::Sdf => "sdf",
+            },
+            self.max_area_px
+        )
+    }
+}
+
 /// Sphere resolutions `polyauto` chooses from.
 pub const POLY_LEVELS: [u32; 7] = [12, 24, 50, 100, 200, 400, 724];
 
@@ -178,6 +251,9 @@ pub enum Method {
     /// Polygon spheres whose resolution follows their projected size, per brick of glyphs
     /// (level of detail over [`POLY_LEVELS`]).
     PolyAuto,
+    /// The compute visibility path: glyphs splatted into a 64-bit depth ‖ id buffer in
+    /// compute, each covered pixel shaded once; large or near glyphs as box proxies.
+    Splat(SplatSettings),
 }
 
 impl Method {
@@ -193,6 +269,18 @@ impl Method {
             }
             Method::Poly(n) => format!("poly{n}"),
             Method::PolyAuto => "polyauto".into(),
+            Method::Splat(s) if *s == SplatSettings::default() => "splat".into(),
+            Method::Splat(s) => {
+                let d = SplatSettings::default();
+                let mut name = "splat".to_string();
+                if s.march != d.march {
+                    name += ":march=sdf";
+                }
+                if s.max_area_px != d.max_area_px {
+                    name += &format!(":max={}", s.max_area_px);
+                }
+                name
+            }
         }
     }
 
@@ -229,11 +317,15 @@ impl FromStr for Method {
         if let Some(opts) = s.strip_prefix("sdf:") {
             return SdfSettings::parse(opts).map(Method::Sdf);
         }
+        if let Some(opts) = s.strip_prefix("splat:") {
+            return SplatSettings::parse(opts).map(Method::Splat);
+        }
         match s {
             "sdf" => return Ok(Method::Sdf(SdfSettings::default())),
             "analytic" => return Ok(Method::Analytic),
             "boxes" => return Ok(Method::Boxes),
             "polyauto" => return Ok(Method::PolyAuto),
+            "splat" => return Ok(Method::Splat(SplatSettings::default())),
             "superquadric" => return Ok(Method::Superquadric { gamma_x100: 300 }),
             _ => {}
         }
@@ -246,7 +338,7 @@ impl FromStr for Method {
             };
         }
         Err(Error::Usage(format!(
-            "unknown method {s:?} (known: sdf, analytic, boxes, superquadric, poly100, poly200, poly724, polyN, polyauto)"
+            "unknown method {s:?} (known: sdf, analytic, boxes, superquadric, splat, poly100, poly200, poly724, polyN, polyauto)"
         )))
     }
 }
@@ -275,5 +367,12 @@ mod tests {
         assert_eq!(m.name().parse::<Method>().unwrap(), m);
         assert!("sdf:steps=0".parse::<Method>().is_err());
         assert!("sdf:colour=red".parse::<Method>().is_err());
+        let m: Method = "splat:march=sdf".parse().unwrap();
+        assert_eq!(m.name(), "splat:march=sdf");
+        assert_eq!(m.name().parse::<Method>().unwrap(), m);
+        let m: Method = "splat:max=100".parse().unwrap();
+        assert_eq!(m.name().parse::<Method>().unwrap(), m);
+        assert!("splat:max=0".parse::<Method>().is_err());
+        assert!("splat:march=box".parse::<Method>().is_err());
     }
 }

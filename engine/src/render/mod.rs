@@ -6,6 +6,7 @@ pub mod culling;
 pub mod instances;
 pub mod mesh;
 pub mod method;
+pub mod splat;
 pub mod target;
 
 use std::collections::HashMap;
@@ -14,7 +15,10 @@ use std::sync::Arc;
 use ash::vk;
 use glam::DVec3;
 
-pub use method::{poly_level, DistanceBound, Method, NormalMethod, SdfSettings, POLY_LEVELS};
+pub use method::{
+    poly_level, DistanceBound, Method, NormalMethod, SdfSettings, SplatMarch, SplatSettings,
+    POLY_LEVELS,
+};
 pub use target::{Attachments, RenderTarget, RenderedImage};
 
 use crate::error::Result;
@@ -25,6 +29,7 @@ use box_proxy::{ProxyPass, ProxyShader};
 use culling::{build_bricks, visible_ranges, Brick, Frustum};
 use instances::InstanceBuffer;
 use mesh::MeshPass;
+use splat::SplatPass;
 
 /// Triangles wound counter-clockwise seen from outside face the camera. The projection negates
 /// clip y and Vulkan's framebuffer y points down; the two flips cancel, so outward
@@ -45,7 +50,7 @@ fn proxy_shader(method: Method) -> Option<ProxyShader> {
         Method::Analytic => Some(ProxyShader::Analytic),
         Method::Boxes => Some(ProxyShader::Bare),
         Method::Superquadric { gamma_x100 } => Some(ProxyShader::Superquadric { gamma_x100 }),
-        Method::Poly(_) | Method::PolyAuto => None,
+        Method::Poly(_) | Method::PolyAuto | Method::Splat(_) => None,
     }
 }
 
@@ -61,6 +66,7 @@ pub struct Renderer {
     cones: Option<InstanceBuffer>,
     proxies: Vec<ProxyPass>,
     poly: HashMap<u32, MeshPass>,
+    splats: Vec<SplatPass>,
     /// Whether `record` draws the cones (a viewer toggles them).
     show_cones: bool,
     /// The ellipsoid instances in spatial bricks, for culling and level of detail.
@@ -98,6 +104,7 @@ impl Renderer {
             cones,
             proxies: Vec::new(),
             poly: HashMap::new(),
+            splats: Vec::new(),
             show_cones: true,
             bricks,
             culling: true,
@@ -122,6 +129,11 @@ impl Renderer {
     /// in practice: a scene without ellipsoids builds none).
     pub fn built_pipelines(&self) -> Vec<String> {
         let mut v: Vec<String> = self.proxies.iter().map(|p| p.shader.label()).collect();
+        v.extend(
+            self.splats
+                .iter()
+                .map(|p| format!("splat[{}]", p.settings.label())),
+        );
         let mut polys: Vec<u32> = self.poly.keys().copied().collect();
         polys.sort_unstable();
         v.extend(polys.into_iter().map(|n| format!("poly{n}")));
@@ -159,6 +171,9 @@ impl Renderer {
     pub fn resize(&mut self, size: (u32, u32)) -> Result<()> {
         if self.size() != size {
             self.target = RenderTarget::new(&self.ctx, size.0, size.1, self.target.attachments)?;
+            for p in &mut self.splats {
+                p.resize(&self.ctx, size)?;
+            }
         }
         Ok(())
     }
@@ -183,6 +198,19 @@ impl Renderer {
         }
         match method {
             Method::Sdf(_) | Method::Analytic | Method::Boxes | Method::Superquadric { .. } => {}
+            Method::Splat(settings) => {
+                if !self.splats.iter().any(|p| p.settings == settings) {
+                    let count = self.glyph_count();
+                    let pass = SplatPass::new(
+                        &self.ctx,
+                        settings,
+                        self.target.attachments,
+                        self.size(),
+                        count,
+                    )?;
+                    self.splats.push(pass);
+                }
+            }
             Method::Poly(n) => self.prepare_mesh(n)?,
             Method::PolyAuto => {
                 for n in POLY_LEVELS {
@@ -221,6 +249,14 @@ impl Renderer {
     pub fn record(&self, cmd: vk::CommandBuffer, method: Method, camera: &Camera) {
         let frame = self.frame_constants(camera);
         self.ctx.begin_label(cmd, &format!("draw {method}"));
+        // The compute half of `splat` runs before rendering begins.
+        let splat = match method {
+            Method::Splat(settings) => self.splats.iter().find(|p| p.settings == settings),
+            _ => None,
+        };
+        if let (Some(p), Some(glyphs)) = (splat, &self.ellipsoids) {
+            p.record_compute(&self.ctx, cmd, &frame, glyphs);
+        }
         self.target.begin(cmd, self.background);
         if let Some(glyphs) = &self.ellipsoids {
             let (w, h) = self.size();
@@ -240,6 +276,8 @@ impl Renderer {
                 }
             } else if method == Method::PolyAuto {
                 self.record_poly_auto(cmd, &frame, glyphs, camera, &frustum);
+            } else if let Some(p) = splat {
+                p.record_draw(&self.ctx, cmd, &frame, glyphs);
             }
         }
         // Cones are always sphere-traced, whatever the ellipsoids' method; both write true

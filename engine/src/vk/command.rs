@@ -267,3 +267,76 @@ pub fn draw_indexed_instanced(
         }
     }
 }
+
+/// Binds a compute pipeline and pushes its constants.
+pub fn bind_compute<T: bytemuck::Pod>(
+    ctx: &Context,
+    cmd: vk::CommandBuffer,
+    pipeline: &super::pipeline::Pipeline,
+    constants: &T,
+) {
+    // SAFETY: the pipeline is live and a compute pipeline (Pipeline::compute), whose layout
+    // has a compute push-constant range of size_of::<T>().
+    unsafe {
+        ctx.device
+            .cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipeline.raw);
+        ctx.device.cmd_push_constants(
+            cmd,
+            pipeline.layout,
+            vk::ShaderStageFlags::COMPUTE,
+            0,
+            bytemuck::bytes_of(constants),
+        );
+    }
+}
+
+/// `vkCmdDispatch` of `groups` workgroups (x only); nothing for 0.
+pub fn dispatch(ctx: &Context, cmd: vk::CommandBuffer, groups: u32) {
+    if groups == 0 {
+        return;
+    }
+    // SAFETY: cmd is recording outside a render pass with a compute pipeline bound.
+    unsafe { ctx.device.cmd_dispatch(cmd, groups, 1, 1) };
+}
+
+/// Fills a whole buffer with a repeated 32-bit value (outside a render pass).
+pub fn fill_buffer(ctx: &Context, cmd: vk::CommandBuffer, buffer: &super::Buffer, value: u32) {
+    // SAFETY: a live buffer created with TRANSFER_DST usage; WHOLE_SIZE rounds down to 4 B.
+    unsafe {
+        ctx.device
+            .cmd_fill_buffer(cmd, buffer.raw, 0, vk::WHOLE_SIZE, value)
+    };
+}
+
+/// Writes `data` (a multiple of 4 bytes, at most 65,536) into a buffer from the command
+/// stream: per-frame parameters that need no host-visible memory or per-frame copies.
+pub fn update_buffer(ctx: &Context, cmd: vk::CommandBuffer, buffer: &super::Buffer, data: &[u8]) {
+    debug_assert!(data.len() & 3 == 0 && data.len() <= 65_536);
+    debug_assert!(data.len() as u64 <= buffer.size);
+    // SAFETY: a live buffer with TRANSFER_DST usage, at least data.len() bytes long; the size
+    // is a multiple of 4 and within vkCmdUpdateBuffer's 64 KiB limit.
+    unsafe { ctx.device.cmd_update_buffer(cmd, buffer.raw, 0, data) };
+}
+
+/// One indexed draw whose parameters (`VkDrawIndexedIndirectCommand`) the device wrote.
+pub fn draw_indexed_indirect(
+    ctx: &Context,
+    cmd: vk::CommandBuffer,
+    indices: (&super::Buffer, vk::IndexType),
+    args: &super::Buffer,
+) {
+    // SAFETY: inside a dynamic-rendering pass with a bound pipeline without vertex input; the
+    // index buffer and the argument buffer (INDIRECT_BUFFER usage, 20 bytes) are live.
+    unsafe {
+        ctx.device
+            .cmd_bind_index_buffer(cmd, indices.0.raw, 0, indices.1);
+        ctx.device
+            .cmd_draw_indexed_indirect(cmd, args.raw, 0, 1, 20);
+    }
+}
+
+/// A non-indexed draw without vertex buffers (a full-screen triangle: `vertices` = 3).
+pub fn draw_vertices(ctx: &Context, cmd: vk::CommandBuffer, vertices: u32) {
+    // SAFETY: inside a dynamic-rendering pass with a bound pipeline without vertex input.
+    unsafe { ctx.device.cmd_draw(cmd, vertices, 1, 0, 0) };
+}

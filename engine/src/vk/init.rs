@@ -44,6 +44,10 @@ pub struct DeviceInfo {
     pub timestamp_valid_bits: u32,
     #[serde(skip)]
     pub pipeline_statistics: bool,
+    /// Buffer device addresses, 64-bit integers and floats in shaders and 64-bit atomics on
+    /// storage buffers: what the compute visibility path (`splat`) needs. Optional.
+    #[serde(skip)]
+    pub compute_visibility: bool,
 }
 
 /// The Vulkan instance, the chosen device, its one queue and the memory allocator.
@@ -163,7 +167,7 @@ impl Context {
                     device: device.clone(),
                     physical_device: candidate.physical,
                     debug_settings: Default::default(),
-                    buffer_device_address: false,
+                    buffer_device_address: candidate.info.compute_visibility,
                     allocation_sizes: Default::default(),
                 });
                 let allocator = match allocator {
@@ -267,6 +271,10 @@ impl Context {
         // SAFETY: query into structs that live through the call.
         unsafe { instance.get_physical_device_features2(chosen.physical, &mut f2) };
         let stats = f2.features.pipeline_statistics_query == vk::TRUE;
+        let visibility = f2.features.shader_int64 == vk::TRUE
+            && f2.features.shader_float64 == vk::TRUE
+            && f12.buffer_device_address == vk::TRUE
+            && f12.shader_buffer_int64_atomics == vk::TRUE;
         let (dr, s2, m4, hqr) = (
             f13.dynamic_rendering,
             f13.synchronization2,
@@ -291,8 +299,14 @@ impl Context {
         let queues = [vk::DeviceQueueCreateInfo::default()
             .queue_family_index(family)
             .queue_priorities(&priorities)];
-        let features = vk::PhysicalDeviceFeatures::default().pipeline_statistics_query(stats);
-        let mut e12 = vk::PhysicalDeviceVulkan12Features::default().host_query_reset(true);
+        let features = vk::PhysicalDeviceFeatures::default()
+            .pipeline_statistics_query(stats)
+            .shader_int64(visibility)
+            .shader_float64(visibility);
+        let mut e12 = vk::PhysicalDeviceVulkan12Features::default()
+            .host_query_reset(true)
+            .buffer_device_address(visibility)
+            .shader_buffer_int64_atomics(visibility);
         let mut e13 = vk::PhysicalDeviceVulkan13Features::default()
             .dynamic_rendering(true)
             .synchronization2(true)
@@ -313,6 +327,7 @@ impl Context {
             .vk_call("vkCreateDevice")?;
         let mut chosen = chosen;
         chosen.info.pipeline_statistics = stats;
+        chosen.info.compute_visibility = visibility;
         Ok((chosen, device, family))
     }
 
@@ -449,6 +464,7 @@ fn describe(instance: &ash::Instance, physical: vk::PhysicalDevice) -> Candidate
             timestamp_period_ns: props.limits.timestamp_period,
             timestamp_valid_bits: chosen.map(|(_, f)| f.timestamp_valid_bits).unwrap_or(0),
             pipeline_statistics: false,
+            compute_visibility: false,
         },
         rank,
         queue_family: chosen.map(|(i, _)| *i),

@@ -154,6 +154,71 @@ impl Pipeline {
     }
 }
 
+impl Pipeline {
+    /// A compute pipeline: one shader, push constants for the compute stage, specialisation
+    /// constants `i` → `constant_id = i`.
+    pub fn compute(
+        ctx: &Arc<Context>,
+        name: &str,
+        shader: &str,
+        defines: &[(&str, &str)],
+        push_constant_size: u32,
+        specialization: &[SpecValue],
+    ) -> Result<Self> {
+        let cs = ShaderModule::new(ctx, shader, defines)?;
+        let ranges = [vk::PushConstantRange::default()
+            .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            .offset(0)
+            .size(push_constant_size)];
+        let layout_info = vk::PipelineLayoutCreateInfo::default()
+            .push_constant_ranges(if push_constant_size > 0 { &ranges } else { &[] });
+        // SAFETY: valid create info; owned by the returned Pipeline (or destroyed on error).
+        let layout = unsafe { ctx.device.create_pipeline_layout(&layout_info, None) }
+            .vk_call("vkCreatePipelineLayout")?;
+        let mut pipeline = Pipeline {
+            ctx: ctx.clone(),
+            layout,
+            raw: vk::Pipeline::null(),
+        };
+        ctx.set_name(layout, &format!("{name} layout"));
+        let spec_data: Vec<u8> = specialization
+            .iter()
+            .flat_map(|v| match v {
+                SpecValue::U32(u) => u.to_ne_bytes(),
+                SpecValue::F32(f) => f.to_ne_bytes(),
+            })
+            .collect();
+        let spec_entries: Vec<vk::SpecializationMapEntry> = (0..specialization.len())
+            .map(|i| vk::SpecializationMapEntry {
+                constant_id: i as u32,
+                offset: (i * 4) as u32,
+                size: 4,
+            })
+            .collect();
+        let spec = vk::SpecializationInfo::default()
+            .map_entries(&spec_entries)
+            .data(&spec_data);
+        let stage = vk::PipelineShaderStageCreateInfo::default()
+            .stage(vk::ShaderStageFlags::COMPUTE)
+            .module(cs.raw)
+            .name(c"main")
+            .specialization_info(&spec);
+        let info = vk::ComputePipelineCreateInfo::default()
+            .stage(stage)
+            .layout(layout);
+        // SAFETY: all referenced state lives through the call; the module is valid.
+        let raw = unsafe {
+            ctx.device
+                .create_compute_pipelines(vk::PipelineCache::null(), &[info], None)
+        }
+        .map_err(|(_, e)| e)
+        .vk_call("vkCreateComputePipelines")?[0];
+        pipeline.raw = raw;
+        ctx.set_name(raw, name);
+        Ok(pipeline)
+    }
+}
+
 impl Drop for Pipeline {
     fn drop(&mut self) {
         // SAFETY: owners keep pipelines alive until frames using them have finished.

@@ -99,6 +99,15 @@ impl Buffer {
         Ok(())
     }
 
+    /// The buffer's device address, for shaders that reach it through `buffer_reference`
+    /// (created with SHADER_DEVICE_ADDRESS usage on a device with bufferDeviceAddress).
+    pub fn device_address(&self) -> u64 {
+        let info = vk::BufferDeviceAddressInfo::default().buffer(self.raw);
+        // SAFETY: a live buffer; callers create it with SHADER_DEVICE_ADDRESS usage, which
+        // needs the bufferDeviceAddress feature the context enabled for it.
+        unsafe { self.ctx.device.get_buffer_device_address(&info) }
+    }
+
     pub fn read(&self) -> Result<&[u8]> {
         self.allocation
             .as_ref()

@@ -24,6 +24,7 @@ const SOURCES: &[(&str, &str)] = embed!(
     "common/glyph.glsl",
     "common/box_ray.glsl",
     "common/shading.glsl",
+    "common/splat.glsl",
     "ellipsoid_box.vert",
     "ellipsoid_sdf.frag",
     "ellipsoid_analytic.frag",
@@ -33,6 +34,9 @@ const SOURCES: &[(&str, &str)] = embed!(
     "cone_sdf.frag",
     "ellipsoid_mesh.vert",
     "glyph_mesh.frag",
+    "ellipsoid_splat.comp",
+    "splat_resolve.vert",
+    "splat_resolve.frag",
 );
 
 fn source(name: &str) -> Option<&'static str> {

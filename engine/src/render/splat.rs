@@ -1,0 +1,323 @@
+//! The compute visibility path, method `splat`: each pixel shaded once.
+//!
+//! 1. A compute pass, one invocation per glyph, bounds the glyph's projected silhouette (the
+//!    exact bounding rectangle of the projected quadric), tests the pixel centres inside it
+//!    exactly (ray ∩ ellipsoid; `splat:march=sdf` sphere-traces the paper's SDF instead) and
+//!    keeps the nearest hit per pixel with a 64-bit `atomicMax` of (reversed-Z depth ‖ glyph
+//!    + 1) in a visibility buffer.
+//! 2. A full-screen pass shades each covered pixel once and writes its colour and exact depth.
+//! 3. Glyphs whose rectangle is larger than `max_area` pixels, or that the near plane cuts (the
+//!    eye inside or beside them), were listed by the compute pass instead: they are drawn in
+//!    the same frame as box proxies (one indirect draw), depth-tested against the resolved
+//!    depth. So a zoomed-in view costs what the box proxies cost, never more.
+//!
+//! Device memory beyond the 32-byte records: 8 bytes per pixel (visibility buffer), 4 bytes per
+//! glyph for the raster list (only while the method is prepared), 160 bytes of parameters.
+
+use std::sync::Arc;
+
+use ash::vk;
+use gpu_allocator::MemoryLocation;
+
+use super::box_proxy::box_indices;
+use super::instances::{upload_device_local, InstanceBuffer};
+use super::method::{SplatMarch, SplatSettings};
+use super::target::{Attachments, DEPTH_FORMAT};
+use super::FRONT_FACE;
+use crate::error::{Error, Result};
+use crate::scene::FrameConstants;
+use crate::vk::command::{
+    bind_compute, bind_pipeline, dispatch, draw_indexed_indirect, draw_vertices, fill_buffer,
+    memory_barrier, update_buffer,
+};
+use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline};
+use crate::vk::{Buffer, Context};
+
+/// Per-frame parameters of the splat, compute and resolve passes (`shaders/common/splat.glsl`,
+/// `SplatParams`), written into the command stream each frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct SplatParams {
+    pub view_proj: [[f32; 4]; 4],
+    pub eye_near: [f32; 4],
+    pub forward: [f32; 4],
+    pub background: [f32; 4],
+    /// Width, height, glyph count, largest rectangle (pixels) splatted rather than rasterised.
+    pub size_count: [u32; 4],
+    pub instances: u64,
+    pub visibility: u64,
+    pub raster: u64,
+    pub _pad: u64,
+}
+
+/// What the resolve pass pushes (`shaders/splat_resolve.frag`): all it reads per frame, so
+/// that nothing uniform is loaded through a buffer per pixel.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct ResolveFrame {
+    view_proj: [[f32; 4]; 4],
+    eye_near: [f32; 4],
+    background: [f32; 4],
+    size: [u32; 2],
+    visibility: u64,
+    instances: u64,
+}
+
+/// What the raster half pushes: the usual frame constants, then the address of the
+/// parameters.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct SplatFrame {
+    frame: FrameConstants,
+    params: u64,
+}
+
+const INDIRECT_BYTES: u64 = 20;
+
+pub struct SplatPass {
+    pub settings: SplatSettings,
+    splat: Pipeline,
+    resolve: Pipeline,
+    raster: Pipeline,
+    box_indices: Buffer,
+    params: Buffer,
+    visibility: Buffer,
+    raster_list: Buffer,
+    size: (u32, u32),
+}
+
+fn storage_usage() -> vk::BufferUsageFlags {
+    vk::BufferUsageFlags::STORAGE_BUFFER
+        | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS
+        | vk::BufferUsageFlags::TRANSFER_DST
+}
+
+fn visibility_buffer(ctx: &Arc<Context>, size: (u32, u32)) -> Result<Buffer> {
+    Buffer::new(
+        ctx,
+        "splat visibility buffer",
+        size.0 as u64 * size.1 as u64 * 8,
+        storage_usage(),
+        MemoryLocation::GpuOnly,
+    )
+}
+
+impl SplatPass {
+    pub fn new(
+        ctx: &Arc<Context>,
+        settings: SplatSettings,
+        attachments: Attachments,
+        size: (u32, u32),
+        glyphs: u32,
+    ) -> Result<Self> {
+        if !ctx.info.compute_visibility {
+            return Err(Error::MissingFeature(format!(
+                "method splat needs bufferDeviceAddress, shaderInt64, shaderFloat64 and \
+                 shaderBufferInt64Atomics (device {})",
+                ctx.info.name
+            )));
+        }
+        let label = settings.label();
+        let mut defines: Vec<(&str, &str)> = attachments.defines().to_vec();
+        if settings.march == SplatMarch::Sdf {
+            defines.push(("SPLAT_MARCH_SDF", "1"));
+        }
+        let splat = Pipeline::compute(
+            ctx,
+            &format!("splat: {label}"),
+            "ellipsoid_splat.comp",
+            &defines,
+            8,
+            &[],
+        )?;
+        let resolve_push = std::mem::size_of::<ResolveFrame>() as u32;
+        let resolve = Pipeline::graphics(
+            ctx,
+            &GraphicsPipelineDesc {
+                name: &format!("splat resolve: {label}"),
+                vertex_shader: "splat_resolve.vert",
+                fragment_shader: "splat_resolve.frag",
+                defines: &defines,
+                bindings: &[],
+                attributes: &[],
+                cull: vk::CullModeFlags::NONE,
+                front_face: FRONT_FACE,
+                depth_compare: vk::CompareOp::GREATER,
+                color_formats: attachments.formats(),
+                depth_format: DEPTH_FORMAT,
+                push_constant_size: resolve_push,
+                specialization: &[],
+            },
+        )?;
+        defines.push(("SPLAT_PARAMS", "1"));
+        defines.push(("LISTED_INSTANCES", "1"));
+        let push = std::mem::size_of::<SplatFrame>() as u32;
+        let (fragment_shader, spec) = match settings.march {
+            SplatMarch::Analytic => ("ellipsoid_analytic.frag", Vec::new()),
+            SplatMarch::Sdf => (
+                "ellipsoid_sdf.frag",
+                super::box_proxy::sdf_constants(super::SdfSettings::default()),
+            ),
+        };
+        let raster = Pipeline::graphics(
+            ctx,
+            &GraphicsPipelineDesc {
+                name: &format!("splat raster half: {label}"),
+                vertex_shader: "ellipsoid_box.vert",
+                fragment_shader,
+                defines: &defines,
+                bindings: &[],
+                attributes: &[],
+                cull: vk::CullModeFlags::BACK,
+                front_face: FRONT_FACE,
+                depth_compare: vk::CompareOp::GREATER,
+                color_formats: attachments.formats(),
+                depth_format: DEPTH_FORMAT,
+                push_constant_size: push,
+                specialization: &spec,
+            },
+        )?;
+        let box_indices = upload_device_local(
+            ctx,
+            "splat box indices",
+            bytemuck::cast_slice(&box_indices()),
+            vk::BufferUsageFlags::INDEX_BUFFER,
+        )?;
+        let params = Buffer::new(
+            ctx,
+            "splat parameters",
+            std::mem::size_of::<SplatParams>() as u64,
+            storage_usage(),
+            MemoryLocation::GpuOnly,
+        )?;
+        let raster_list = Buffer::new(
+            ctx,
+            "splat raster list",
+            INDIRECT_BYTES + 4 * glyphs.max(1) as u64,
+            storage_usage() | vk::BufferUsageFlags::INDIRECT_BUFFER,
+            MemoryLocation::GpuOnly,
+        )?;
+        Ok(SplatPass {
+            settings,
+            splat,
+            resolve,
+            raster,
+            box_indices,
+            params,
+            visibility: visibility_buffer(ctx, size)?,
+            raster_list,
+            size,
+        })
+    }
+
+    /// Follows a resized target (the device must be done with the old buffer).
+    pub fn resize(&mut self, ctx: &Arc<Context>, size: (u32, u32)) -> Result<()> {
+        if size != self.size {
+            self.visibility = visibility_buffer(ctx, size)?;
+            self.size = size;
+        }
+        Ok(())
+    }
+
+    /// Device bytes this method adds to the records: per pixel and shared.
+    pub fn extra_bytes(&self) -> (u64, u64) {
+        (8, self.raster_list.size + self.params.size)
+    }
+
+    fn params(&self, frame: &FrameConstants, glyphs: &InstanceBuffer) -> SplatParams {
+        let (w, h) = self.size;
+        SplatParams {
+            view_proj: frame.view_proj,
+            eye_near: frame.eye_near,
+            forward: frame.forward,
+            background: frame.background,
+            size_count: [w, h, glyphs.count, self.settings.max_area_px],
+            instances: glyphs.buffer.device_address(),
+            visibility: self.visibility.device_address(),
+            raster: self.raster_list.device_address(),
+            _pad: 0,
+        }
+    }
+
+    /// The compute half: clear, splat every glyph, list the large ones. Outside rendering.
+    pub fn record_compute(
+        &self,
+        ctx: &Context,
+        cmd: vk::CommandBuffer,
+        frame: &FrameConstants,
+        glyphs: &InstanceBuffer,
+    ) {
+        use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
+        ctx.begin_label(cmd, "splat");
+        // The previous frame's passes are done reading these buffers before they are cleared.
+        memory_barrier(
+            ctx,
+            cmd,
+            (
+                S::COMPUTE_SHADER | S::VERTEX_SHADER | S::FRAGMENT_SHADER | S::DRAW_INDIRECT,
+                A::SHADER_STORAGE_READ | A::SHADER_STORAGE_WRITE | A::INDIRECT_COMMAND_READ,
+            ),
+            (S::ALL_TRANSFER, A::TRANSFER_WRITE),
+        );
+        fill_buffer(ctx, cmd, &self.visibility, 0);
+        let params = self.params(frame, glyphs);
+        update_buffer(ctx, cmd, &self.params, bytemuck::bytes_of(&params));
+        let indirect: [u32; 5] = [36, 0, 0, 0, 0];
+        update_buffer(ctx, cmd, &self.raster_list, bytemuck::cast_slice(&indirect));
+        memory_barrier(
+            ctx,
+            cmd,
+            (S::ALL_TRANSFER, A::TRANSFER_WRITE),
+            (
+                S::COMPUTE_SHADER,
+                A::SHADER_STORAGE_READ | A::SHADER_STORAGE_WRITE,
+            ),
+        );
+        bind_compute(ctx, cmd, &self.splat, &self.params.device_address());
+        dispatch(ctx, cmd, glyphs.count.div_ceil(64));
+        memory_barrier(
+            ctx,
+            cmd,
+            (
+                S::COMPUTE_SHADER,
+                A::SHADER_STORAGE_WRITE | A::SHADER_STORAGE_READ,
+            ),
+            (
+                S::VERTEX_SHADER | S::FRAGMENT_SHADER | S::DRAW_INDIRECT,
+                A::SHADER_STORAGE_READ | A::INDIRECT_COMMAND_READ,
+            ),
+        );
+        ctx.end_label(cmd);
+    }
+
+    /// The graphics half, inside the target's rendering: resolve, then the listed glyphs.
+    pub fn record_draw(
+        &self,
+        ctx: &Context,
+        cmd: vk::CommandBuffer,
+        frame: &FrameConstants,
+        glyphs: &InstanceBuffer,
+    ) {
+        let resolve = ResolveFrame {
+            view_proj: frame.view_proj,
+            eye_near: frame.eye_near,
+            background: frame.background,
+            size: [self.size.0, self.size.1],
+            visibility: self.visibility.device_address(),
+            instances: glyphs.buffer.device_address(),
+        };
+        bind_pipeline(ctx, cmd, &self.resolve, &resolve);
+        draw_vertices(ctx, cmd, 3);
+        let push = SplatFrame {
+            frame: *frame,
+            params: self.params.device_address(),
+        };
+        bind_pipeline(ctx, cmd, &self.raster, &push);
+        draw_indexed_indirect(
+            ctx,
+            cmd,
+            (&self.box_indices, vk::IndexType::UINT16),
+            &self.raster_list,
+        );
+    }
+}

@@ -1,0 +1,53 @@
+#version 450
+// Shades each pixel the visibility buffer covers, once: the nearest glyph's hit is found again
+// at the pixel centre (the same test the splat made), lit, and written with the depth the
+// splat kept, so the raster half of the hybrid (large glyphs, cones) is depth-tested against it.
+#include "common/glyph.glsl"
+#include "common/splat.glsl"
+
+// Everything per frame in push constants (uniform, cheap on a CPU rasterizer; engine:
+// render::splat::ResolveFrame). `background` is where shading.glsl expects it.
+layout(push_constant) uniform Frame {
+    mat4 view_proj;
+    vec4 eye_near;
+    vec4 background;
+    uvec2 size;
+    Visibility vis;
+    Instances instances;
+} frame;
+
+#include "common/shading.glsl"
+
+layout(location = 0) out vec4 out_color;
+#ifdef DEBUG_OUTPUTS
+layout(location = 1) out vec4 out_debug;
+#endif
+
+void main() {
+    uvec2 pixel = uvec2(gl_FragCoord.xy);
+    uint64_t v = frame.vis.px[pixel.y * frame.size.x + pixel.x];
+    if (v == 0ul) discard;
+    uint index = uint(v & 0xFFFFFFFFul) - 1u;
+    float depth = uintBitsToFloat(uint(v >> 32));
+    SplatView view = splat_view(frame.view_proj, frame.eye_near, frame.size);
+    Glyph g = load_glyph(frame.instances, index);
+    GlyphRays rays = glyph_rays(g, view.eye);
+    vec3 dir = pixel_ray(view, pixel);
+    vec3 q;
+    uint steps;
+    float s = glyph_hit(rays, dir, q, steps);
+    if (s < 0.0) {
+        // The same test found a hit in the splat pass; should rounding differ here, take the
+        // point at the kept depth (on the surface to within the march's epsilon).
+        s = view.near / depth;
+        q = rays.o + s * (rays.to_unit * dir);
+    }
+    vec3 inv_r = 1.0 / g.radii;
+    vec3 n = q * inv_r;  // glyph-frame normal ∝ Λ⁻² p = Λ⁻¹ q
+    vec3 view_dir = transpose(g.R) * normalize(dir);
+    out_color = vec4(shade(g.color, normalize(n), -view_dir), 1.0);
+    gl_FragDepth = depth;
+#ifdef DEBUG_OUTPUTS
+    out_debug = debug_output(normalize(g.R * n), float(steps), max(max(g.radii.x, g.radii.y), g.radii.z));
+#endif
+}

@@ -1,0 +1,196 @@
+//! The compute visibility path (`splat`) against the exact raster method (`analytic`) on the
+//! same scenes: the same image except on silhouette pixels, the same depth, in every regime of
+//! the hybrid (all splatted, all rasterised, mixed; the eye inside the grid; a zoomed view),
+//! with the validation layer on and silent.
+
+mod common;
+
+use common::*;
+use glam::DVec3;
+use glyphmarch::render::RenderedImage;
+use glyphmarch::{Camera, Method, Renderer, Scene};
+
+fn grid(count: usize) -> Scene {
+    Scene::from_json(&format!(
+        r#"{{"glyphs": [{{"type": "tensor_grid", "count": {count}, "seed": 7, "spacing": 1.0}}]}}"#
+    ))
+    .unwrap()
+}
+
+struct ImageDiff {
+    /// Pixels whose colour differs by more than 2/255 in a channel or whose coverage differs.
+    differing: usize,
+    /// Of those, the ones not next to a silhouette of the reference's coverage.
+    off_silhouette: usize,
+    covered: usize,
+    /// Largest relative depth difference where both cover the pixel away from silhouettes.
+    depth_rel: f64,
+}
+
+/// Compares `got` with `want` pixel by pixel. A silhouette pixel is one with a neighbour of
+/// another surface in `want` (other coverage or a depth step of more than 1 %).
+fn diff(got: &RenderedImage, want: &RenderedImage) -> ImageDiff {
+    let (w, h) = (want.width as i64, want.height as i64);
+    let depth = |img: &RenderedImage, i: i64, j: i64| img.depth[(j * w + i) as usize];
+    let mut d = ImageDiff {
+        differing: 0,
+        off_silhouette: 0,
+        covered: 0,
+        depth_rel: 0.0,
+    };
+    for j in 0..h {
+        for i in 0..w {
+            let k = (j * w + i) as usize;
+            let (a, b) = (&got.rgba[4 * k..4 * k + 3], &want.rgba[4 * k..4 * k + 3]);
+            let (da, db) = (depth(got, i, j), depth(want, i, j));
+            d.covered += (db > 0.0) as usize;
+            let silhouette = [
+                (-1, 0),
+                (1, 0),
+                (0, -1),
+                (0, 1),
+                (-1, -1),
+                (1, 1),
+                (-1, 1),
+                (1, -1),
+            ]
+            .iter()
+            .any(|(di, dj)| {
+                let (ii, jj) = (i + di, j + dj);
+                if ii < 0 || jj < 0 || ii >= w || jj >= h {
+                    return false;
+                }
+                let dn = depth(want, ii, jj);
+                (dn > 0.0) != (db > 0.0) || (dn - db).abs() > 0.01 * db.max(dn)
+            });
+            let colour_differs = a.iter().zip(b).any(|(x, y)| x.abs_diff(*y) > 2);
+            if colour_differs || (da > 0.0) != (db > 0.0) {
+                d.differing += 1;
+                if !silhouette {
+                    d.off_silhouette += 1;
+                }
+            } else if db > 0.0 && !silhouette {
+                d.depth_rel = d.depth_rel.max(((da - db) / db).abs() as f64);
+            }
+        }
+    }
+    d
+}
+
+fn check(name: &str, scene: &Scene, camera: &Camera, size: (u32, u32), methods: &[&str]) {
+    let ctx = context();
+    let mut renderer = Renderer::new(&ctx, scene, size).unwrap();
+    let want = renderer.render(Method::Analytic, camera).unwrap();
+    save_for_inspection(&want, &format!("splat_{name}_analytic"));
+    for m in methods {
+        let method: Method = m.parse().unwrap();
+        let got = renderer.render(method, camera).unwrap();
+        save_for_inspection(&got, &format!("splat_{name}_{}", m.replace(':', "_")));
+        let d = diff(&got, &want);
+        eprintln!(
+            "{name} {m}: {} covered, {} differing ({} off the silhouette), depth {:.1e}",
+            d.covered, d.differing, d.off_silhouette, d.depth_rel
+        );
+        assert!(d.covered > 500, "{name}: the scene covers too little");
+        assert_eq!(
+            d.off_silhouette, 0,
+            "{name} {m}: pixels differ off the silhouette"
+        );
+        assert!(
+            d.differing <= d.covered / 200,
+            "{name} {m}: {} of {} pixels differ",
+            d.differing,
+            d.covered
+        );
+        assert!(
+            d.depth_rel < 1e-4,
+            "{name} {m}: depth differs by {:e}",
+            d.depth_rel
+        );
+    }
+    assert_clean(&ctx);
+}
+
+#[test]
+fn splat_draws_the_analytic_image() {
+    let scene = grid(1000);
+    let camera = scene.camera_or_default();
+    // All splatted (default), all rasterised (max=1), and a mix.
+    check(
+        "grid1000",
+        &scene,
+        &camera,
+        (320, 320),
+        &["splat", "splat:max=1", "splat:max=150"],
+    );
+}
+
+#[test]
+fn splat_hybrid_when_zoomed_in_and_with_the_eye_inside() {
+    let scene = grid(1000);
+    let (pivot, radius) = scene.bounding_sphere();
+    // Zoomed in: glyphs a hundred pixels across go through the raster half.
+    let near = Camera::new(
+        pivot + DVec3::new(0.3, 0.2, radius * 0.55),
+        pivot,
+        DVec3::Y,
+        40.0,
+    )
+    .unwrap();
+    check("zoomed", &scene, &near, (256, 256), &["splat"]);
+    // The eye among the glyphs: those the near plane cuts are rasterised, the rest splatted.
+    let inside = Camera::new(
+        pivot + DVec3::new(0.5, 0.5, 0.5),
+        pivot + DVec3::new(3.0, 1.0, -4.0),
+        DVec3::Y,
+        70.0,
+    )
+    .unwrap();
+    check("inside", &scene, &inside, (256, 256), &["splat"]);
+}
+
+#[test]
+fn splat_march_matches_the_raster_march() {
+    let scene = grid(1000);
+    let camera = scene.camera_or_default();
+    let ctx = context();
+    let mut renderer = Renderer::new(&ctx, &scene, (320, 320)).unwrap();
+    let want = renderer.render("sdf".parse().unwrap(), &camera).unwrap();
+    let got = renderer
+        .render("splat:march=sdf".parse().unwrap(), &camera)
+        .unwrap();
+    let d = diff(&got, &want);
+    eprintln!(
+        "splat:march=sdf vs sdf: {} differing of {} ({} off the silhouette), depth {:.1e}",
+        d.differing, d.covered, d.off_silhouette, d.depth_rel
+    );
+    assert_eq!(d.off_silhouette, 0);
+    assert!(d.differing <= d.covered / 200);
+    // Both march to within HIT_EPS of the surface, from different starting points.
+    assert!(d.depth_rel < 1e-3, "depth differs by {:e}", d.depth_rel);
+    assert_clean(&ctx);
+}
+
+#[test]
+fn splat_builds_nothing_for_a_scene_without_ellipsoids() {
+    let scene = Scene::from_json(
+        r#"{"glyphs": [{"type": "cone", "center": [0, 0, 0], "axes": [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+            "half_angle_deg": 20, "half_size": 1.0, "color": [0.9, 0.9, 0.4]}]}"#,
+    )
+    .unwrap();
+    let ctx = context();
+    let mut renderer = Renderer::new(&ctx, &scene, (96, 96)).unwrap();
+    let img = renderer
+        .render("splat".parse().unwrap(), &scene.camera_or_default())
+        .unwrap();
+    assert!(
+        img.coverage(scene.background).iter().any(|&c| c),
+        "the cone is drawn"
+    );
+    let built = renderer.built_pipelines();
+    assert!(
+        built.iter().all(|p| !p.starts_with("splat")),
+        "no splat pass without ellipsoids: {built:?}"
+    );
+    assert_clean(&ctx);
+}
