@@ -146,7 +146,7 @@ impl FieldArgs {
 #[derive(Args, Clone)]
 struct BenchArgs {
     /// Methods and settings, comma-separated (poly100, sdf, sdf:steps=32, analytic, boxes, …).
-    #[arg(long, default_value = "poly100,poly200,poly724,sdf")]
+    #[arg(long, default_value = glyphmarch::bench::runner::DEFAULT_METHODS)]
     methods: String,
     /// Glyph counts of the generated, seeded tensor grid.
     #[arg(long, default_value = "100,1000,10000,100000", value_delimiter = ',')]

@@ -14,6 +14,10 @@ use crate::scene::{Scene, TensorGrid, ELLIPSOID_INSTANCE_BYTES};
 use crate::vk::frame::FrameRing;
 use crate::vk::{Context, DeviceInfo};
 
+/// The paper's methods (polygons of 100, 200 and 724 vertices, the SDF in box proxies), then
+/// the compute visibility path, exact and with the paper's march.
+pub const DEFAULT_METHODS: &str = "poly100,poly200,poly724,sdf,splat,splat:march=sdf";
+
 #[derive(Debug, Clone)]
 pub struct BenchConfig {
     pub methods: Vec<Method>,
@@ -46,7 +50,7 @@ pub struct BenchConfig {
 impl Default for BenchConfig {
     fn default() -> Self {
         BenchConfig {
-            methods: Method::parse_list("poly100,poly200,poly724,sdf").unwrap_or_default(),
+            methods: Method::parse_list(DEFAULT_METHODS).unwrap_or_default(),
             counts: vec![100, 1000, 10_000, 100_000],
             seconds: 60.0,
             warmup_frames: 10,
