@@ -14,12 +14,35 @@
 
 layout(local_size_x = 64) in;
 
+// shading.glsl reads the background from `frame` (push constants in the graphics shaders).
+struct SplatFrame {
+    vec4 background;
+};
+SplatFrame frame;
+#include "common/shading.glsl"
+
+// What the visibility buffer keeps for a hit: depth in the high word; in the low word the
+// pixel's shaded colour (RGBA8: the nearest hit's colour wins with its depth, so the resolve
+// fetches no glyph record), or with DEBUG_OUTPUTS the glyph index + 1 (the resolve then
+// recomputes normal and steps for the debug attachment).
+uint64_t pack_hit(float depth, vec3 q, vec3 d, Glyph g, uint index) {
+#ifdef DEBUG_OUTPUTS
+    uint low = index + 1u;
+#else
+    vec3 n = q / g.radii;                 // glyph-frame normal ∝ Λ⁻¹ q
+    vec3 view_dir = normalize(d * g.radii);  // the ray in the glyph frame
+    uint low = packUnorm4x8(vec4(shade(g.color, normalize(n), -view_dir), 1.0));
+#endif
+    return (uint64_t(floatBitsToUint(depth)) << 32) | uint64_t(low);
+}
+
 layout(push_constant) uniform Push {
     SplatParams p;
 } push;
 
 void main() {
     SplatParams p = push.p;
+    frame.background = p.background;
     // Every parameter is loaded whole into a local first: lavapipe 22.3 returned wrong values
     // for some single-component reads through the buffer reference (p.forward.z).
     uvec4 size_count = p.size_count;
@@ -86,7 +109,6 @@ void main() {
     GlyphRays rays = glyph_rays(g, eye);
     Visibility vis = p.vis;
     uint width = size_count.x;
-    uint64_t id = uint64_t(index + 1u);
     // Along a row the ray is d(x) = A + x·B in the unit-sphere frame (x: NDC). It hits where
     // |o × d|² ≤ |d|², a quadratic in x: qa·x² + 2·qb·x + qc ≤ 0, so each row tests only the
     // pixels of its exact span (in f64: the coefficients are differences of near-equal terms
@@ -112,9 +134,10 @@ void main() {
             for (int x = x0; x <= x1; ++x) {
                 vec3 q;
                 uint steps;
-                float s = thin_glyph_hit(rays, pixel_ray(view, uvec2(x, y)), q, steps);
+                vec3 dir = pixel_ray(view, uvec2(x, y));
+                float s = thin_glyph_hit(rays, dir, q, steps);
                 if (s < near) continue;
-                uint64_t packed = (uint64_t(floatBitsToUint(near / s)) << 32) | id;
+                uint64_t packed = pack_hit(near / s, q, rays.to_unit * dir, g, index);
                 atomicMax(vis.px[uint(y) * width + uint(x)], packed);
             }
             continue;
@@ -131,8 +154,7 @@ void main() {
             vec3 d = A + nx * B;
             float s = unit_sphere_hit(rays.o, d);
             if (s < near) continue;
-            float depth = near / s;
-            uint64_t packed = (uint64_t(floatBitsToUint(depth)) << 32) | id;
+            uint64_t packed = pack_hit(near / s, rays.o + s * d, d, g, index);
             atomicMax(vis.px[uint(y) * width + uint(x)], packed);
         }
     }

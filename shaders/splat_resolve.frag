@@ -27,6 +27,12 @@ void main() {
     uvec2 pixel = uvec2(gl_FragCoord.xy);
     uint64_t v = frame.vis.px[pixel.y * frame.size.x + pixel.x];
     if (v == 0ul) discard;
+    float kept_depth = uintBitsToFloat(uint(v >> 32));
+#ifndef DEBUG_OUTPUTS
+    // The splat shaded the nearest hit already: colour in the low word.
+    out_color = unpackUnorm4x8(uint(v & 0xFFFFFFFFul));
+    gl_FragDepth = kept_depth;
+#else
     uint index = uint(v & 0xFFFFFFFFul) - 1u;
     float depth = uintBitsToFloat(uint(v >> 32));
     SplatView view = splat_view(frame.view_proj, frame.eye_near, frame.size);
@@ -50,4 +56,5 @@ void main() {
 #ifdef DEBUG_OUTPUTS
     out_debug = debug_output(normalize(g.R * n), float(steps), max(max(g.radii.x, g.radii.y), g.radii.z));
 #endif
+#endif  // DEBUG_OUTPUTS
 }

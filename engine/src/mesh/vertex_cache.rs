@@ -74,7 +74,7 @@ pub fn optimize(indices: &[u32], vertex_count: usize) -> (Vec<u32>, Vec<u32>) {
             for &t in &adjacency[offsets[v]..offsets[v + 1]] {
                 if !emitted[t] {
                     let s = tri_score(t, &score);
-                    if best.map_or(true, |(_, b)| s > b) {
+                    if !matches!(best, Some((_, b)) if s <= b) {
                         best = Some((t, s));
                     }
                 }
