@@ -272,13 +272,14 @@ fn instructions_repeat_and_gate_exactly() {
     assert_eq!(code, 0, "{out}");
     assert!(cmp["instructions_skipped"].is_null(), "{cmp}");
 
-    // 5 % more instructions than a doctored baseline: a regression at 1 %, whatever the timing.
+    // 5 % more instructions than a doctored copy of the same run: a regression at 1 %,
+    // whatever the timing.
     let sdf = cell(&mut first, "sdf");
     let i = sdf["instructions_per_frame"].as_f64().unwrap();
     sdf["instructions_per_frame"] = serde_json::json!(i / 1.05);
     let fewer = d.join("fewer-instructions.json");
     write_json(&fewer, &first);
-    let (code, out, cmp) = compare(&fewer, &[&b], &["--tolerance", "900%"]);
+    let (code, out, cmp) = compare(&fewer, &[&a], &["--tolerance", "900%"]);
     assert_eq!(code, 3, "{out}");
     assert!(out.contains("instructions +5."), "{out}");
     assert_eq!(cmp["regressions"], 1);
@@ -287,7 +288,7 @@ fn instructions_repeat_and_gate_exactly() {
     first["instructions_environment"]["cpu_model"] = serde_json::json!("Some Other CPU");
     let elsewhere = d.join("elsewhere.json");
     write_json(&elsewhere, &first);
-    let (code, out, cmp) = compare(&elsewhere, &[&b], &["--tolerance", "900%"]);
+    let (code, out, cmp) = compare(&elsewhere, &[&a], &["--tolerance", "900%"]);
     assert_eq!(code, 0, "{out}");
     let why = cmp["instructions_skipped"].as_str().unwrap();
     assert!(why.contains("Some Other CPU"), "{why}");
