@@ -15,6 +15,25 @@ pub enum SpecValue {
     F32(f32),
 }
 
+/// The bytes and map entries of specialisation constants: constant `i` at offset 4·i.
+fn specialization_data(values: &[SpecValue]) -> (Vec<u8>, Vec<vk::SpecializationMapEntry>) {
+    let data = values
+        .iter()
+        .flat_map(|v| match v {
+            SpecValue::U32(u) => u.to_ne_bytes(),
+            SpecValue::F32(f) => f.to_ne_bytes(),
+        })
+        .collect();
+    let entries = (0..values.len())
+        .map(|i| vk::SpecializationMapEntry {
+            constant_id: i as u32,
+            offset: (i * 4) as u32,
+            size: 4,
+        })
+        .collect();
+    (data, entries)
+}
+
 pub struct GraphicsPipelineDesc<'a> {
     pub name: &'a str,
     pub vertex_shader: &'a str,
@@ -65,21 +84,7 @@ impl Pipeline {
         };
         ctx.set_name(layout, &format!("{} layout", desc.name));
 
-        let spec_data: Vec<u8> = desc
-            .specialization
-            .iter()
-            .flat_map(|v| match v {
-                SpecValue::U32(u) => u.to_ne_bytes(),
-                SpecValue::F32(f) => f.to_ne_bytes(),
-            })
-            .collect();
-        let spec_entries: Vec<vk::SpecializationMapEntry> = (0..desc.specialization.len())
-            .map(|i| vk::SpecializationMapEntry {
-                constant_id: i as u32,
-                offset: (i * 4) as u32,
-                size: 4,
-            })
-            .collect();
+        let (spec_data, spec_entries) = specialization_data(desc.specialization);
         let spec = vk::SpecializationInfo::default()
             .map_entries(&spec_entries)
             .data(&spec_data);
@@ -181,20 +186,7 @@ impl Pipeline {
             raw: vk::Pipeline::null(),
         };
         ctx.set_name(layout, &format!("{name} layout"));
-        let spec_data: Vec<u8> = specialization
-            .iter()
-            .flat_map(|v| match v {
-                SpecValue::U32(u) => u.to_ne_bytes(),
-                SpecValue::F32(f) => f.to_ne_bytes(),
-            })
-            .collect();
-        let spec_entries: Vec<vk::SpecializationMapEntry> = (0..specialization.len())
-            .map(|i| vk::SpecializationMapEntry {
-                constant_id: i as u32,
-                offset: (i * 4) as u32,
-                size: 4,
-            })
-            .collect();
+        let (spec_data, spec_entries) = specialization_data(specialization);
         let spec = vk::SpecializationInfo::default()
             .map_entries(&spec_entries)
             .data(&spec_data);
