@@ -59,30 +59,41 @@ pub struct Pipeline {
 }
 
 impl Pipeline {
+    /// A pipeline without its handle yet: the layout (one push-constant range for `stages`),
+    /// destroyed with it if building the pipeline fails.
+    fn with_layout(
+        ctx: &Arc<Context>,
+        name: &str,
+        stages: vk::ShaderStageFlags,
+        push_constant_size: u32,
+    ) -> Result<Self> {
+        let ranges = [vk::PushConstantRange::default()
+            .stage_flags(stages)
+            .offset(0)
+            .size(push_constant_size)];
+        let layout_info = vk::PipelineLayoutCreateInfo::default()
+            .push_constant_ranges(if push_constant_size > 0 { &ranges } else { &[] });
+        // SAFETY: valid create info; owned by the returned Pipeline (destroyed on its drop).
+        let layout = unsafe { ctx.device.create_pipeline_layout(&layout_info, None) }
+            .vk_call("vkCreatePipelineLayout")?;
+        ctx.set_name(layout, &format!("{name} layout"));
+        Ok(Pipeline {
+            ctx: ctx.clone(),
+            layout,
+            raw: vk::Pipeline::null(),
+        })
+    }
+
     pub fn graphics(ctx: &Arc<Context>, desc: &GraphicsPipelineDesc<'_>) -> Result<Self> {
         let vs = ShaderModule::new(ctx, desc.vertex_shader, desc.defines)?;
         let fs = ShaderModule::new(ctx, desc.fragment_shader, desc.defines)?;
 
-        let ranges = [vk::PushConstantRange::default()
-            .stage_flags(vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT)
-            .offset(0)
-            .size(desc.push_constant_size)];
-        let layout_info = vk::PipelineLayoutCreateInfo::default().push_constant_ranges(
-            if desc.push_constant_size > 0 {
-                &ranges
-            } else {
-                &[]
-            },
-        );
-        // SAFETY: valid create info; owned by the returned Pipeline (or destroyed on error).
-        let layout = unsafe { ctx.device.create_pipeline_layout(&layout_info, None) }
-            .vk_call("vkCreatePipelineLayout")?;
-        let mut pipeline = Pipeline {
-            ctx: ctx.clone(),
-            layout,
-            raw: vk::Pipeline::null(),
-        };
-        ctx.set_name(layout, &format!("{} layout", desc.name));
+        let mut pipeline = Pipeline::with_layout(
+            ctx,
+            desc.name,
+            vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+            desc.push_constant_size,
+        )?;
 
         let (spec_data, spec_entries) = specialization_data(desc.specialization);
         let spec = vk::SpecializationInfo::default()
@@ -144,7 +155,7 @@ impl Pipeline {
             .depth_stencil_state(&depth)
             .color_blend_state(&blend)
             .dynamic_state(&dynamic)
-            .layout(layout)
+            .layout(pipeline.layout)
             .push_next(&mut rendering);
         // SAFETY: all referenced state lives through the call; modules are valid.
         let raw = unsafe {
@@ -171,21 +182,8 @@ impl Pipeline {
         specialization: &[SpecValue],
     ) -> Result<Self> {
         let cs = ShaderModule::new(ctx, shader, defines)?;
-        let ranges = [vk::PushConstantRange::default()
-            .stage_flags(vk::ShaderStageFlags::COMPUTE)
-            .offset(0)
-            .size(push_constant_size)];
-        let layout_info = vk::PipelineLayoutCreateInfo::default()
-            .push_constant_ranges(if push_constant_size > 0 { &ranges } else { &[] });
-        // SAFETY: valid create info; owned by the returned Pipeline (or destroyed on error).
-        let layout = unsafe { ctx.device.create_pipeline_layout(&layout_info, None) }
-            .vk_call("vkCreatePipelineLayout")?;
-        let mut pipeline = Pipeline {
-            ctx: ctx.clone(),
-            layout,
-            raw: vk::Pipeline::null(),
-        };
-        ctx.set_name(layout, &format!("{name} layout"));
+        let mut pipeline =
+            Pipeline::with_layout(ctx, name, vk::ShaderStageFlags::COMPUTE, push_constant_size)?;
         let (spec_data, spec_entries) = specialization_data(specialization);
         let spec = vk::SpecializationInfo::default()
             .map_entries(&spec_entries)
@@ -197,7 +195,7 @@ impl Pipeline {
             .specialization_info(&spec);
         let info = vk::ComputePipelineCreateInfo::default()
             .stage(stage)
-            .layout(layout);
+            .layout(pipeline.layout);
         // SAFETY: all referenced state lives through the call; the module is valid.
         let raw = unsafe {
             ctx.device
