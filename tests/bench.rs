@@ -113,13 +113,13 @@ fn short_bench_writes_four_consistent_files() {
         );
         assert!(frags > 0.0);
         assert_eq!(cell["bytes_per_glyph"].as_u64(), Some(32));
-        // Every glyph is drawn every frame: an SDF box has 8 corners, a polygon sphere 100.
+        // Every glyph is drawn every frame: an SDF quad has 4 corners, a polygon sphere 100.
         let verts: f64 = mine
             .iter()
             .map(|r| r[6].parse::<f64>().unwrap())
             .sum::<f64>()
             / n as f64;
-        let per_glyph = if method == "sdf" { 8.0 } else { 100.0 };
+        let per_glyph = if method == "sdf" { 4.0 } else { 100.0 };
         assert!(
             verts >= per_glyph * count as f64,
             "{method}: {verts} vertices for {count} glyphs"
@@ -249,7 +249,7 @@ fn polyauto_agrees_with_the_exact_coverage() {
     let ctx = context();
     let mut renderer = Renderer::new(&ctx, &scene, (200, 200)).unwrap();
     let camera = scene.camera_or_default();
-    let exact = renderer.render(Method::Analytic, &camera).unwrap();
+    let exact = renderer.render(Method::EXACT, &camera).unwrap();
     let auto = renderer.render(Method::PolyAuto, &camera).unwrap();
     let d = compare_masks(
         &coverage(&auto, scene.background),

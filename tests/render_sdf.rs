@@ -40,11 +40,30 @@ struct Report {
     iou: f64,
 }
 
-/// Checks the scene with the SDF method, the exact analytic method, and both compute
-/// visibility paths (`splat`, `splat:march=sdf`), against the same CPU ray caster.
+/// Checks the scene with the SDF method, the exact analytic method (each in both proxies), and
+/// both compute visibility paths (`splat`, `splat:march=sdf`), against the same CPU ray caster.
 fn check(name: &str, json: &str) -> Report {
     let sdf = check_method(name, json, Method::Sdf(SdfSettings::default()));
-    let analytic = check_method(&format!("{name}_analytic"), json, Method::Analytic);
+    let analytic = check_method(
+        &format!("{name}_analytic"),
+        json,
+        "analytic".parse().unwrap(),
+    );
+    let sdf_box = check_method(
+        &format!("{name}_sdf_box"),
+        json,
+        "sdf:proxy=box".parse().unwrap(),
+    );
+    let analytic_box = check_method(&format!("{name}_analytic_box"), json, Method::EXACT);
+    // The quad and the box launch the same ray test for every pixel the glyph covers.
+    assert!(
+        (sdf.iou - sdf_box.iou).abs() <= 1e-3 && (analytic.iou - analytic_box.iou).abs() <= 1e-3,
+        "{name}: quad and box proxies disagree (sdf {} vs {}, analytic {} vs {})",
+        sdf.iou,
+        sdf_box.iou,
+        analytic.iou,
+        analytic_box.iou
+    );
     let splat = check_method(&format!("{name}_splat"), json, "splat".parse().unwrap());
     let splat_sdf = check_method(
         &format!("{name}_splat_sdf"),

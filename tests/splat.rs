@@ -80,7 +80,7 @@ fn diff(got: &RenderedImage, want: &RenderedImage) -> ImageDiff {
 fn check(name: &str, scene: &Scene, camera: &Camera, size: (u32, u32), methods: &[&str]) {
     let ctx = context();
     let mut renderer = Renderer::new(&ctx, scene, size).unwrap();
-    let want = renderer.render(Method::Analytic, camera).unwrap();
+    let want = renderer.render(Method::EXACT, camera).unwrap();
     save_for_inspection(&want, &format!("splat_{name}_analytic"));
     for m in methods {
         let method: Method = m.parse().unwrap();

@@ -476,7 +476,9 @@ fn stability_at_the_extremes() {
     let ctx = context();
     let methods = [
         ("sdf", Method::Sdf(SdfSettings::default())),
-        ("analytic", Method::Analytic),
+        ("sdf:box", "sdf:proxy=box".parse().unwrap()),
+        ("analytic", "analytic".parse().unwrap()),
+        ("analytic:box", Method::EXACT),
         ("poly200", Method::Poly(200)),
         ("splat", "splat".parse().unwrap()),
         ("splat:sdf", "splat:march=sdf".parse().unwrap()),
@@ -505,7 +507,7 @@ fn stability_at_the_extremes() {
             let stray = off_silhouette(&got, &reference.hits, SIZE.0, SIZE.1);
             let min_iou = match method {
                 Method::Sdf(_) => case.tol.sdf_iou,
-                Method::Analytic => case.tol.analytic_iou,
+                Method::Analytic(_) => case.tol.analytic_iou,
                 Method::Splat(s) if s.march == SplatMarch::Sdf => case.tol.sdf_iou,
                 Method::Splat(_) => case.tol.analytic_iou,
                 _ => case.tol.poly_iou,

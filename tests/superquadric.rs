@@ -136,39 +136,45 @@ fn superquadrics_match_the_cpu_reference() {
     let ctx = context();
     let mut renderer = Renderer::new(&ctx, &scene, (W, H)).unwrap();
     let camera = scene.camera_or_default();
-    let method: Method = "superquadric".parse().unwrap();
-    let img = renderer.render(method, &camera).unwrap();
-    save_for_inspection(&img, "superquadrics");
-    let pin = PinholeCamera {
-        eye: camera.eye,
-        target: camera.target,
-        up: camera.up,
-        fov_y_deg: camera.fov_y_deg,
-    };
-    let mut want = Vec::new();
-    let mut depth_bad = 0;
-    for j in 0..H {
-        for i in 0..W {
-            let d = pin.ray(i, j, W, H);
-            let t = scene
-                .ellipsoids
-                .iter()
-                .filter_map(|e| hit(e, pin.eye, d))
-                .fold(f64::INFINITY, f64::min);
-            want.push(t.is_finite());
-            if let (true, Some(gpu)) = (t.is_finite(), img.view_depth(i, j)) {
-                if (gpu - t * d.dot(pin.forward())).abs() > 0.02 {
-                    depth_bad += 1;
+    // Both proxies: the quad bounds the superquadric's box, not the ellipsoid of its radii.
+    for (name, file) in [
+        ("superquadric", "superquadrics"),
+        ("superquadric:proxy=box", "superquadrics_box"),
+    ] {
+        let method: Method = name.parse().unwrap();
+        let img = renderer.render(method, &camera).unwrap();
+        save_for_inspection(&img, file);
+        let pin = PinholeCamera {
+            eye: camera.eye,
+            target: camera.target,
+            up: camera.up,
+            fov_y_deg: camera.fov_y_deg,
+        };
+        let mut want = Vec::new();
+        let mut depth_bad = 0;
+        for j in 0..H {
+            for i in 0..W {
+                let d = pin.ray(i, j, W, H);
+                let t = scene
+                    .ellipsoids
+                    .iter()
+                    .filter_map(|e| hit(e, pin.eye, d))
+                    .fold(f64::INFINITY, f64::min);
+                want.push(t.is_finite());
+                if let (true, Some(gpu)) = (t.is_finite(), img.view_depth(i, j)) {
+                    if (gpu - t * d.dot(pin.forward())).abs() > 0.02 {
+                        depth_bad += 1;
+                    }
                 }
             }
         }
+        let got = coverage(&img, scene.background);
+        let diff = compare_masks(&got, &want, W, H);
+        eprintln!("{name}: {diff:?}, depth off by > 0.02 at {depth_bad} px");
+        assert!(diff.iou >= 0.98, "{diff:?}");
+        assert_eq!(diff.interior_mismatches, 0, "{diff:?}");
+        assert!(depth_bad <= diff.missing + diff.extra + 10, "{depth_bad}");
     }
-    let got = coverage(&img, scene.background);
-    let diff = compare_masks(&got, &want, W, H);
-    eprintln!("superquadrics: {diff:?}, depth off by > 0.02 at {depth_bad} px");
-    assert!(diff.iou >= 0.98, "{diff:?}");
-    assert_eq!(diff.interior_mismatches, 0, "{diff:?}");
-    assert!(depth_bad <= diff.missing + diff.extra + 10, "{depth_bad}");
     drop(renderer);
     assert_clean(&ctx);
 }
@@ -183,7 +189,7 @@ fn an_isotropic_superquadric_is_the_sphere() {
     let ctx = context();
     let mut renderer = Renderer::new(&ctx, &scene, (W, H)).unwrap();
     let camera = scene.camera_or_default();
-    let sphere = renderer.render(Method::Analytic, &camera).unwrap();
+    let sphere = renderer.render(Method::EXACT, &camera).unwrap();
     let sq = renderer
         .render("superquadric".parse().unwrap(), &camera)
         .unwrap();

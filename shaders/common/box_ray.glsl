@@ -1,12 +1,13 @@
 // The view ray of one box-proxy fragment, in the glyph frame (rotated and centred, unscaled).
-// Shared by the fragment shaders that draw inside box proxies (ellipsoid_box.vert feeds them).
+// Shared by the fragment shaders that draw inside box proxies (ellipsoid_box.vert feeds them)
+// or inside screen-space quads (ellipsoid_quad.vert, with QUAD_PROXY defined).
 
-layout(location = 0) in vec3 v_local;            // point on the box face, glyph frame
+layout(location = 0) in vec3 v_local;            // point on the box face (quad: on its plane)
 layout(location = 1) flat in vec3 v_eye_local;   // eye, glyph frame
 layout(location = 2) flat in vec3 v_radii;
 layout(location = 3) flat in vec3 v_color;
 layout(location = 4) flat in vec3 v_forward_local; // view direction, glyph frame
-layout(location = 5) flat in uint v_inside;      // 1: the box was mirrored (eye inside/near it)
+layout(location = 5) flat in uint v_inside;      // 1: box mirrored / quad cut by the near plane
 #ifdef DEBUG_OUTPUTS
 layout(location = 6) flat in mat3 v_to_world;
 layout(location = 1) out vec4 out_debug;         // see debug_output()
@@ -19,8 +20,48 @@ struct BoxRay {
     vec3 start;     // where marching starts, glyph frame
     float t_start;  // distance from the eye to `start`
     float cos_view; // cos of the angle between the ray and the view direction
+#ifdef QUAD_PROXY
+    float t_exit;   // distance from the eye to where the ray leaves the box
+#endif
 };
 
+#ifdef QUAD_PROXY
+// With the screen-space quad (ellipsoid_quad.vert) the fragment is a point on the quad's plane,
+// near the glyph, not on the box: the ray's entry into and exit from the box are found here
+// (slab test about that point, so precise however far the eye is), and a ray that misses the
+// box is discarded before any glyph work. The start is moved up to the near plane where the
+// near plane cuts the box (v_inside then says so).
+BoxRay box_ray() {
+    BoxRay r;
+    vec3 to_frag = v_local - v_eye_local;
+    float t_frag = length(to_frag);
+    r.dir = to_frag / t_frag;
+    r.cos_view = dot(r.dir, v_forward_local);
+    vec3 half_size = v_radii * BOX_MARGIN;
+    vec3 inv = 1.0 / mix(r.dir, vec3(1e-30), equal(r.dir, vec3(0.0)));
+    // Where the near plane cuts the glyph the eye is near it: measure from the eye, as the
+    // mirrored box does; otherwise from the quad's plane point, near the glyph.
+    vec3 from = v_inside == 1u ? v_eye_local : v_local;
+    float t_from = v_inside == 1u ? 0.0 : t_frag;
+    vec3 ta = (-half_size - from) * inv;
+    vec3 tb = (half_size - from) * inv;
+    vec3 tmin = min(ta, tb), tmax = max(ta, tb);
+    float s_enter = max(max(tmin.x, tmin.y), tmin.z);
+    float s_exit = min(min(tmax.x, tmax.y), tmax.z);
+    float s_near = frame.eye_near.w / max(r.cos_view, 1e-6) - t_from;
+    s_enter = max(s_enter, s_near);
+    if (s_enter > s_exit) discard;
+    r.t_start = t_from + s_enter;
+    r.start = from + s_enter * r.dir;
+    r.t_exit = t_from + s_exit;
+    return r;
+}
+
+// Distance from the eye to where the ray leaves the box.
+float box_exit(BoxRay r) {
+    return r.t_exit;
+}
+#else
 BoxRay box_ray() {
     BoxRay r;
     vec3 to_frag = v_local - v_eye_local;
@@ -55,6 +96,7 @@ float box_exit(BoxRay r) {
     vec3 tmax = max(ta, tb);
     return min(min(tmax.x, tmax.y), tmax.z);
 }
+#endif  // QUAD_PROXY
 
 // Reversed-Z depth of a point at distance t along the ray.
 float ray_depth(BoxRay r, float t) {

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use glyphmarch::bench::stats::summarize;
 use glyphmarch::present::{Presenter, Skip};
-use glyphmarch::render::SdfSettings;
+use glyphmarch::render::{Proxy, SdfSettings};
 use glyphmarch::vk::surface::{self, PresentMode, Surface};
 use glyphmarch::{Camera, Context, ContextOptions, Error, Method, Renderer, Scene};
 use winit::application::ApplicationHandler;
@@ -119,7 +119,7 @@ pub fn action_for_name(name: &str) -> Option<Action> {
         "2" => Action::Method(Method::Poly(200)),
         "3" => Action::Method(Method::Poly(724)),
         "4" => Action::Method(Method::Sdf(SdfSettings::default())),
-        "5" => Action::Method(Method::Analytic),
+        "5" => Action::Method(Method::Analytic(Proxy::default())),
         "c" => Action::ToggleCones,
         "r" => Action::ToggleRotation,
         "s" => Action::Screenshot,
@@ -755,7 +755,10 @@ mod tests {
             action_for_name("4"),
             Some(Action::Method(Method::Sdf(_)))
         ));
-        assert_eq!(action_for_name("5"), Some(Action::Method(Method::Analytic)));
+        assert_eq!(
+            action_for_name("5"),
+            Some(Action::Method(Method::Analytic(Proxy::default())))
+        );
         assert_eq!(action_for_name("C"), Some(Action::ToggleCones));
         assert_eq!(action_for_name("r"), Some(Action::ToggleRotation));
         assert_eq!(action_for_name("s"), Some(Action::Screenshot));

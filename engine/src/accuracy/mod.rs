@@ -43,8 +43,8 @@ impl Truth {
 }
 
 /// The methods and settings `accuracy` compares unless told otherwise.
-pub const DEFAULT_METHODS: &str = "poly100,poly200,poly724,analytic,sdf,sdf:steps=16,\
-sdf:steps=32,sdf:eps=1e-3,sdf:eps=1e-2,sdf:normals=central,sdf:refine=none,sdf:miss=march,\
+pub const DEFAULT_METHODS: &str = "poly100,poly200,poly724,analytic:proxy=box,analytic,\
+sdf:proxy=box,sdf,sdf:steps=16,sdf:steps=32,sdf:eps=1e-3,sdf:eps=1e-2,sdf:normals=central,sdf:refine=none,sdf:miss=march,\
 sdf:bound=lipschitz,sdf:bound=lipschitz:steps=1000,splat,splat:march=sdf,splat:max=1";
 
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -116,7 +116,7 @@ impl Reference {
         };
         let hits = match truth {
             Truth::DeviceAnalytic => {
-                let img = renderer.render(Method::Analytic, camera)?;
+                let img = renderer.render(Method::EXACT, camera)?;
                 let debug = img.debug.as_ref().ok_or_else(|| {
                     Error::Usage("accuracy needs a renderer with the debug attachment".into())
                 })?;
@@ -243,9 +243,11 @@ pub fn compare(
 pub fn setting_label(method: Method) -> String {
     match method {
         Method::Sdf(s) => s.label(),
-        Method::Analytic => "exact".into(),
-        Method::Boxes => "proxies".into(),
-        Method::Superquadric { gamma_x100 } => format!("gamma={}", gamma_x100 as f64 / 100.0),
+        Method::Analytic(p) => format!("exact,proxy={}", p.name()),
+        Method::Boxes(p) => format!("proxies,proxy={}", p.name()),
+        Method::Superquadric { gamma_x100, proxy } => {
+            format!("gamma={},proxy={}", gamma_x100 as f64 / 100.0, proxy.name())
+        }
         Method::Poly(n) => format!("vertices={n}"),
         Method::PolyAuto => "vertices=auto(~2 px spacing)".into(),
         Method::Splat(s) => s.label(),

@@ -9,14 +9,16 @@ use serde::{Deserialize, Serialize};
 
 use super::stats::{summarize, Summary};
 use crate::error::{Error, Result};
-use crate::render::{Method, Renderer};
+use crate::render::{Method, Proxy, Renderer};
 use crate::scene::{Scene, TensorGrid, ELLIPSOID_INSTANCE_BYTES};
 use crate::vk::frame::FrameRing;
 use crate::vk::{Context, DeviceInfo};
 
-/// The paper's methods (polygons of 100, 200 and 724 vertices, the SDF in box proxies), then
-/// the compute visibility path, exact and with the paper's march.
-pub const DEFAULT_METHODS: &str = "poly100,poly200,poly724,sdf,splat,splat:march=sdf";
+/// The paper's methods (polygons of 100, 200 and 724 vertices, the SDF in box proxies), the SDF
+/// and the exact test in tight quads, then the compute visibility path, exact and with the
+/// paper's march.
+pub const DEFAULT_METHODS: &str =
+    "poly100,poly200,poly724,sdf:proxy=box,sdf,analytic,splat,splat:march=sdf";
 
 #[derive(Debug, Clone)]
 pub struct BenchConfig {
@@ -393,7 +395,13 @@ fn summarize_cell(cell: &Cell, size: (u32, u32)) -> CellResult {
     let s = &cell.samples;
     let pixels = size.0 as usize * size.1 as usize;
     let shared_bytes = match cell.method {
-        Method::Sdf(_) | Method::Analytic | Method::Boxes | Method::Superquadric { .. } => 36 * 2,
+        // The proxy's u16 indices.
+        Method::Sdf(_) | Method::Analytic(_) | Method::Boxes(_) | Method::Superquadric { .. } => {
+            match cell.method.proxy() {
+                Some(Proxy::Quad) => 6 * 2,
+                _ => 36 * 2,
+            }
+        }
         // Vertices (3×f32) and indices (u32) of the shared sphere, F = 2V − 4 triangles.
         Method::Poly(n) => n as usize * 12 + (2 * n as usize - 4) * 3 * 4,
         // Box indices, parameters, indirect command; the raster list (4 B per glyph) and the

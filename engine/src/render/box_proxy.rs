@@ -1,7 +1,9 @@
-//! Box proxies: one instanced, indexed draw of each glyph's oriented bounding box (8 corners,
-//! 12 triangles). The fragment shader decides what the box shows: the sphere-traced SDF
-//! (`sdf`), the exact ray–ellipsoid intersection (`analytic`), or nothing but the box itself
-//! (`boxes`, to measure what the proxies alone cost).
+//! Raster proxies: one instanced, indexed draw of a stand-in shape per glyph, either its
+//! oriented bounding box (8 corners, 12 triangles) or the screen-aligned rectangle around its
+//! exact silhouette (4 corners, 2 triangles; `ellipsoid_quad.vert`). The fragment shader
+//! decides what the proxy shows: the sphere-traced SDF (`sdf`), the exact ray–ellipsoid
+//! intersection (`analytic`), or nothing but the proxy itself (`boxes`, to measure what the
+//! proxies alone cost).
 
 use std::sync::Arc;
 
@@ -10,7 +12,7 @@ use ash::vk;
 use super::instances::{
     cone_attributes, ellipsoid_attributes, ellipsoid_binding, upload_device_local, InstanceBuffer,
 };
-use super::method::{DistanceBound, NormalMethod, SdfSettings};
+use super::method::{DistanceBound, NormalMethod, Proxy, SdfSettings};
 use super::target::{Attachments, DEPTH_FORMAT};
 use super::FRONT_FACE;
 use crate::error::Result;
@@ -75,7 +77,7 @@ pub enum ProxyShader {
 impl ProxyShader {
     pub fn label(&self) -> String {
         match self {
-            ProxyShader::Sdf(s) => format!("sdf[{}]", s.label()),
+            ProxyShader::Sdf(s) => format!("sdf[{}]", s.march_label()),
             ProxyShader::Analytic => "analytic".into(),
             ProxyShader::Bare => "boxes".into(),
             ProxyShader::Superquadric { gamma_x100 } => {
@@ -88,10 +90,15 @@ impl ProxyShader {
     }
 }
 
+/// The two triangles of a quad whose corner `c` is at (c&1, c>>1&1); drawn without culling.
+const QUAD_INDICES: [u16; 6] = [0, 1, 2, 2, 1, 3];
+
 pub struct ProxyPass {
     pipeline: Pipeline,
     indices: Buffer,
+    index_count: u32,
     pub shader: ProxyShader,
+    pub proxy: Proxy,
 }
 
 pub(crate) fn sdf_constants(settings: SdfSettings) -> Vec<SpecValue> {
@@ -115,10 +122,20 @@ pub(crate) fn sdf_constants(settings: SdfSettings) -> Vec<SpecValue> {
 }
 
 impl ProxyPass {
-    pub fn new(ctx: &Arc<Context>, shader: ProxyShader, attachments: Attachments) -> Result<Self> {
+    /// `proxy` applies to ellipsoids; cones always draw their boxes.
+    pub fn new(
+        ctx: &Arc<Context>,
+        shader: ProxyShader,
+        proxy: Proxy,
+        attachments: Attachments,
+    ) -> Result<Self> {
         let mut bindings = [ellipsoid_binding(0)];
         let mut attributes = ellipsoid_attributes(0, 0);
-        let mut vertex_shader = "ellipsoid_box.vert";
+        let mut proxy = proxy;
+        let mut vertex_shader = match proxy {
+            Proxy::Box => "ellipsoid_box.vert",
+            Proxy::Quad => "ellipsoid_quad.vert",
+        };
         let (fragment_shader, spec) = match shader {
             ProxyShader::Sdf(s) => ("ellipsoid_sdf.frag", sdf_constants(s)),
             ProxyShader::Analytic => ("ellipsoid_analytic.frag", Vec::new()),
@@ -133,6 +150,7 @@ impl ProxyPass {
             ),
             ProxyShader::Cone { max_steps, hit_eps } => {
                 vertex_shader = "cone_box.vert";
+                proxy = Proxy::Box;
                 bindings[0].stride = crate::scene::CONE_INSTANCE_BYTES as u32;
                 attributes = cone_attributes();
                 (
@@ -141,16 +159,28 @@ impl ProxyPass {
                 )
             }
         };
+        let mut defines = attachments.defines().to_vec();
+        if proxy == Proxy::Quad {
+            defines.push(("QUAD_PROXY", "1"));
+            if matches!(shader, ProxyShader::Superquadric { .. }) {
+                defines.push(("QUAD_BOUNDS_BOX", "1"));
+            }
+        }
         let pipeline = Pipeline::graphics(
             ctx,
             &GraphicsPipelineDesc {
-                name: &format!("box proxies: {}", shader.label()),
+                name: &format!("{} proxies: {}", proxy.name(), shader.label()),
                 vertex_shader,
                 fragment_shader,
-                defines: attachments.defines(),
+                defines: &defines,
                 bindings: &bindings,
                 attributes: &attributes,
-                cull: vk::CullModeFlags::BACK,
+                // The box is closed: its back faces are never needed (a mirrored box shows its
+                // far faces as front faces). The quad is the glyph's only surface.
+                cull: match proxy {
+                    Proxy::Box => vk::CullModeFlags::BACK,
+                    Proxy::Quad => vk::CullModeFlags::NONE,
+                },
                 front_face: FRONT_FACE,
                 depth_compare: vk::CompareOp::GREATER,
                 color_formats: attachments.formats(),
@@ -159,16 +189,23 @@ impl ProxyPass {
                 specialization: &spec,
             },
         )?;
+        let box_indices = box_indices();
+        let index_data: &[u16] = match proxy {
+            Proxy::Box => &box_indices,
+            Proxy::Quad => &QUAD_INDICES,
+        };
         let indices = upload_device_local(
             ctx,
-            "box proxy indices",
-            bytemuck::cast_slice(&box_indices()),
+            &format!("{} proxy indices", proxy.name()),
+            bytemuck::cast_slice(index_data),
             vk::BufferUsageFlags::INDEX_BUFFER,
         )?;
         Ok(ProxyPass {
             pipeline,
             indices,
+            index_count: index_data.len() as u32,
             shader,
+            proxy,
         })
     }
 
@@ -186,7 +223,7 @@ impl ProxyPass {
             cmd,
             &[&glyphs.buffer],
             (&self.indices, vk::IndexType::UINT16),
-            36,
+            self.index_count,
             ranges,
         );
     }

@@ -23,6 +23,34 @@ pub enum DistanceBound {
     Lipschitz,
 }
 
+/// The rasterised shape that stands in for a glyph and launches its fragment shader.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Proxy {
+    /// The glyph's oriented bounding box, 12 triangles (the paper's proxy).
+    Box,
+    /// The screen-aligned rectangle around the exact silhouette, 2 triangles (Sigg et al.
+    /// 2006; `ellipsoid_quad.vert`): about half the box's stamps on lavapipe.
+    #[default]
+    Quad,
+}
+
+impl Proxy {
+    pub fn name(self) -> &'static str {
+        match self {
+            Proxy::Box => "box",
+            Proxy::Quad => "quad",
+        }
+    }
+
+    fn parse(v: &str) -> Option<Proxy> {
+        match v {
+            "box" => Some(Proxy::Box),
+            "quad" => Some(Proxy::Quad),
+            _ => None,
+        }
+    }
+}
+
 /// Sphere-tracing settings, passed as pipeline specialisation constants (no recompilation).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SdfSettings {
@@ -39,6 +67,8 @@ pub struct SdfSettings {
     /// Level of detail: glyphs under this many pixels of radius march with 16 steps and
     /// eps 1e-2 (0: off).
     pub lod_px: f32,
+    /// What is rasterised to launch the march.
+    pub proxy: Proxy,
 }
 
 impl Default for SdfSettings {
@@ -51,6 +81,7 @@ impl Default for SdfSettings {
             refine: true,
             early_miss: true,
             lod_px: 0.0,
+            proxy: Proxy::default(),
         }
     }
 }
@@ -66,7 +97,7 @@ impl SdfSettings {
                 Error::Usage(format!(
                     "sdf setting {pair:?}: expected steps=N (1..=100000), eps=X (0 < X < 1), \
                      normals=analytic|central, bound=directional|lipschitz, \
-                     refine=newton|none, miss=closest|march, lod=PIXELS"
+                     refine=newton|none, miss=closest|march, lod=PIXELS, proxy=box|quad"
                 ))
             };
             let (k, v) = pair.split_once('=').ok_or_else(bad)?;
@@ -113,6 +144,7 @@ impl SdfSettings {
                         .filter(|p: &f32| p.is_finite() && *p >= 0.0)
                         .ok_or_else(bad)?
                 }
+                "proxy" => s.proxy = Proxy::parse(v).ok_or_else(bad)?,
                 "miss" => {
                     s.early_miss = match v {
                         "closest" => true,
@@ -128,6 +160,11 @@ impl SdfSettings {
 
     /// A stable label of the settings, used as `setting` in result files.
     pub fn label(&self) -> String {
+        format!("{},proxy={}", self.march_label(), self.proxy.name())
+    }
+
+    /// The label of what the fragment shader does (everything but the proxy).
+    pub fn march_label(&self) -> String {
         format!(
             "steps={},eps={:e},normals={},bound={},refine={},miss={},lod={}",
             self.max_steps,
@@ -239,13 +276,13 @@ pub fn poly_level(radius_px: f64) -> u32 {
 pub enum Method {
     /// Sphere-traced SDF ellipsoids in box proxies.
     Sdf(SdfSettings),
-    /// Exact ray–ellipsoid intersection in the same box proxies (ground truth on the device).
-    Analytic,
-    /// The box proxies alone, flat colour: what the proxies cost without any glyph work.
-    Boxes,
+    /// Exact ray–ellipsoid intersection in the same proxies (ground truth on the device).
+    Analytic(Proxy),
+    /// The proxies alone, flat colour: what the proxies cost without any glyph work.
+    Boxes(Proxy),
     /// Kindlmann's superquadric glyphs (shape from cl, cp with edge sharpness γ, ×100),
-    /// sphere-traced in the same box proxies from the same records.
-    Superquadric { gamma_x100: u32 },
+    /// sphere-traced in the same proxies from the same records.
+    Superquadric { gamma_x100: u32, proxy: Proxy },
     /// Instanced polygon spheres of N vertices (repulsion sphere, convex hull).
     Poly(u32),
     /// Polygon spheres whose resolution follows their projected size, per brick of glyphs
@@ -256,16 +293,73 @@ pub enum Method {
     Splat(SplatSettings),
 }
 
+/// `name` with `:proxy=P` appended unless P is the default.
+fn with_proxy(name: String, proxy: Proxy) -> String {
+    if proxy == Proxy::default() {
+        name
+    } else {
+        format!("{name}:proxy={}", proxy.name())
+    }
+}
+
+/// Parses `proxy=box|quad` settings (the part after `analytic:` or `boxes:`).
+fn parse_proxy_only(method: &str, opts: &str) -> Result<Proxy, Error> {
+    let mut proxy = Proxy::default();
+    for pair in opts.split(':').filter(|p| !p.is_empty()) {
+        proxy = pair
+            .strip_prefix("proxy=")
+            .and_then(Proxy::parse)
+            .ok_or_else(|| {
+                Error::Usage(format!(
+                    "{method} setting {pair:?}: expected proxy=box|quad"
+                ))
+            })?;
+    }
+    Ok(proxy)
+}
+
 impl Method {
+    /// Exact ray casting in box proxies: the reference the other methods are measured against.
+    pub const EXACT: Method = Method::Analytic(Proxy::Box);
+
+    /// The proxy a raster ellipsoid method draws, if it draws one.
+    pub fn proxy(&self) -> Option<Proxy> {
+        match self {
+            Method::Sdf(s) => Some(s.proxy),
+            Method::Analytic(p) | Method::Boxes(p) => Some(*p),
+            Method::Superquadric { proxy, .. } => Some(*proxy),
+            Method::Poly(_) | Method::PolyAuto | Method::Splat(_) => None,
+        }
+    }
+
     pub fn name(&self) -> String {
         match self {
             Method::Sdf(s) if *s == SdfSettings::default() => "sdf".into(),
-            Method::Sdf(s) => format!("sdf:{}", s.label().replace(',', ":")),
-            Method::Analytic => "analytic".into(),
-            Method::Boxes => "boxes".into(),
-            Method::Superquadric { gamma_x100: 300 } => "superquadric".into(),
-            Method::Superquadric { gamma_x100 } => {
-                format!("superquadric:gamma={}", *gamma_x100 as f64 / 100.0)
+            Method::Sdf(s) => {
+                // Only the settings that differ from the defaults, in the label's order.
+                let defaults = SdfSettings::default().label();
+                let label = s.label();
+                let changed: Vec<&str> = label
+                    .split(',')
+                    .zip(defaults.split(','))
+                    .filter(|(a, b)| a != b)
+                    .map(|(a, _)| a)
+                    .collect();
+                let mut name = "sdf".to_string();
+                for c in changed {
+                    name += ":";
+                    name += c;
+                }
+                name
+            }
+            Method::Analytic(p) => with_proxy("analytic".into(), *p),
+            Method::Boxes(p) => with_proxy("boxes".into(), *p),
+            Method::Superquadric { gamma_x100, proxy } => {
+                let mut name = "superquadric".to_string();
+                if *gamma_x100 != 300 {
+                    name += &format!(":gamma={}", *gamma_x100 as f64 / 100.0);
+                }
+                with_proxy(name, *proxy)
             }
             Method::Poly(n) => format!("poly{n}"),
             Method::PolyAuto => "polyauto".into(),
@@ -304,15 +398,36 @@ impl FromStr for Method {
     type Err = Error;
 
     fn from_str(s: &str) -> Result<Self, Error> {
-        if let Some(g) = s.strip_prefix("superquadric:gamma=") {
-            return match g.parse::<f64>() {
-                Ok(g) if g.is_finite() && (0.0..=20.0).contains(&g) => Ok(Method::Superquadric {
-                    gamma_x100: (g * 100.0).round() as u32,
-                }),
-                _ => Err(Error::Usage(format!(
-                    "method {s}: gamma must be a number in 0..=20"
-                ))),
-            };
+        if let Some(opts) = s.strip_prefix("superquadric:") {
+            let mut gamma_x100 = 300;
+            let mut proxy = Proxy::default();
+            for pair in opts.split(':').filter(|p| !p.is_empty()) {
+                if let Some(g) = pair.strip_prefix("gamma=") {
+                    gamma_x100 = match g.parse::<f64>() {
+                        Ok(g) if g.is_finite() && (0.0..=20.0).contains(&g) => {
+                            (g * 100.0).round() as u32
+                        }
+                        _ => {
+                            return Err(Error::Usage(format!(
+                                "method {s}: gamma must be a number in 0..=20"
+                            )))
+                        }
+                    };
+                } else {
+                    proxy = parse_proxy_only("superquadric", pair).map_err(|_| {
+                        Error::Usage(format!(
+                            "superquadric setting {pair:?}: expected gamma=G or proxy=box|quad"
+                        ))
+                    })?;
+                }
+            }
+            return Ok(Method::Superquadric { gamma_x100, proxy });
+        }
+        if let Some(opts) = s.strip_prefix("analytic:") {
+            return parse_proxy_only("analytic", opts).map(Method::Analytic);
+        }
+        if let Some(opts) = s.strip_prefix("boxes:") {
+            return parse_proxy_only("boxes", opts).map(Method::Boxes);
         }
         if let Some(opts) = s.strip_prefix("sdf:") {
             return SdfSettings::parse(opts).map(Method::Sdf);
@@ -322,11 +437,16 @@ impl FromStr for Method {
         }
         match s {
             "sdf" => return Ok(Method::Sdf(SdfSettings::default())),
-            "analytic" => return Ok(Method::Analytic),
-            "boxes" => return Ok(Method::Boxes),
+            "analytic" => return Ok(Method::Analytic(Proxy::default())),
+            "boxes" => return Ok(Method::Boxes(Proxy::default())),
             "polyauto" => return Ok(Method::PolyAuto),
             "splat" => return Ok(Method::Splat(SplatSettings::default())),
-            "superquadric" => return Ok(Method::Superquadric { gamma_x100: 300 }),
+            "superquadric" => {
+                return Ok(Method::Superquadric {
+                    gamma_x100: 300,
+                    proxy: Proxy::default(),
+                })
+            }
             _ => {}
         }
         if let Some(n) = s.strip_prefix("poly") {
@@ -374,5 +494,27 @@ mod tests {
         assert_eq!(m.name().parse::<Method>().unwrap(), m);
         assert!("splat:max=0".parse::<Method>().is_err());
         assert!("splat:march=box".parse::<Method>().is_err());
+        for name in [
+            "sdf:proxy=box",
+            "analytic:proxy=box",
+            "boxes:proxy=box",
+            "superquadric:gamma=2:proxy=box",
+            "superquadric:proxy=box",
+        ] {
+            let m: Method = name.parse().unwrap();
+            assert_eq!(m.proxy(), Some(Proxy::Box), "{name}");
+            assert_eq!(m.name().parse::<Method>().unwrap(), m, "{name}");
+        }
+        assert_eq!(
+            "analytic".parse::<Method>().unwrap().proxy(),
+            Some(Proxy::Quad)
+        );
+        assert_eq!(
+            "analytic:proxy=quad".parse::<Method>().unwrap().name(),
+            "analytic"
+        );
+        assert!("analytic:proxy=sphere".parse::<Method>().is_err());
+        assert!("boxes:steps=3".parse::<Method>().is_err());
+        assert!("superquadric:gamma=30".parse::<Method>().is_err());
     }
 }

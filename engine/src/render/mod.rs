@@ -16,7 +16,7 @@ use ash::vk;
 use glam::DVec3;
 
 pub use method::{
-    poly_level, DistanceBound, Method, NormalMethod, SdfSettings, SplatMarch, SplatSettings,
+    poly_level, DistanceBound, Method, NormalMethod, Proxy, SdfSettings, SplatMarch, SplatSettings,
     POLY_LEVELS,
 };
 pub use target::{Attachments, RenderTarget, RenderedImage};
@@ -43,15 +43,19 @@ const CONE_SHADER: ProxyShader = ProxyShader::Cone {
     hit_eps: 1e-4,
 };
 
-/// The box-proxy fragment shader a method uses, if it draws box proxies.
-fn proxy_shader(method: Method) -> Option<ProxyShader> {
-    match method {
-        Method::Sdf(s) => Some(ProxyShader::Sdf(s)),
-        Method::Analytic => Some(ProxyShader::Analytic),
-        Method::Boxes => Some(ProxyShader::Bare),
-        Method::Superquadric { gamma_x100 } => Some(ProxyShader::Superquadric { gamma_x100 }),
-        Method::Poly(_) | Method::PolyAuto | Method::Splat(_) => None,
-    }
+/// The proxy fragment shader a method uses and the proxy it draws, if it draws proxies.
+fn proxy_shader(method: Method) -> Option<(ProxyShader, Proxy)> {
+    let shader = match method {
+        Method::Sdf(s) => ProxyShader::Sdf(SdfSettings {
+            proxy: Proxy::default(),
+            ..s
+        }),
+        Method::Analytic(_) => ProxyShader::Analytic,
+        Method::Boxes(_) => ProxyShader::Bare,
+        Method::Superquadric { gamma_x100, .. } => ProxyShader::Superquadric { gamma_x100 },
+        Method::Poly(_) | Method::PolyAuto | Method::Splat(_) => return None,
+    };
+    Some((shader, method.proxy()?))
 }
 
 /// Renders one scene with any method, into one offscreen target.
@@ -128,7 +132,18 @@ impl Renderer {
     /// Names of the pipelines built so far (what "model only what the scene requires" means
     /// in practice: a scene without ellipsoids builds none).
     pub fn built_pipelines(&self) -> Vec<String> {
-        let mut v: Vec<String> = self.proxies.iter().map(|p| p.shader.label()).collect();
+        let mut v: Vec<String> = self
+            .proxies
+            .iter()
+            .map(|p| {
+                // Cones always draw boxes; for ellipsoids the default proxy goes unsaid.
+                if p.proxy == Proxy::default() || p.shader == CONE_SHADER {
+                    p.shader.label()
+                } else {
+                    format!("{} ({} proxies)", p.shader.label(), p.proxy.name())
+                }
+            })
+            .collect();
         v.extend(
             self.splats
                 .iter()
@@ -184,20 +199,32 @@ impl Renderer {
             self.proxies.push(ProxyPass::new(
                 &self.ctx,
                 CONE_SHADER,
+                Proxy::Box,
                 self.target.attachments,
             )?);
         }
         if self.ellipsoids.is_none() {
             return Ok(());
         }
-        if let Some(shader) = proxy_shader(method) {
-            if !self.proxies.iter().any(|p| p.shader == shader) {
-                self.proxies
-                    .push(ProxyPass::new(&self.ctx, shader, self.target.attachments)?);
+        if let Some((shader, proxy)) = proxy_shader(method) {
+            if !self
+                .proxies
+                .iter()
+                .any(|p| p.shader == shader && p.proxy == proxy)
+            {
+                self.proxies.push(ProxyPass::new(
+                    &self.ctx,
+                    shader,
+                    proxy,
+                    self.target.attachments,
+                )?);
             }
         }
         match method {
-            Method::Sdf(_) | Method::Analytic | Method::Boxes | Method::Superquadric { .. } => {}
+            Method::Sdf(_)
+            | Method::Analytic(_)
+            | Method::Boxes(_)
+            | Method::Superquadric { .. } => {}
             Method::Splat(settings) => {
                 if !self.splats.iter().any(|p| p.settings == settings) {
                     let count = self.glyph_count();
@@ -266,8 +293,12 @@ impl Renderer {
             } else {
                 vec![(0, glyphs.count)]
             };
-            if let Some(shader) = proxy_shader(method) {
-                if let Some(p) = self.proxies.iter().find(|p| p.shader == shader) {
+            if let Some((shader, proxy)) = proxy_shader(method) {
+                if let Some(p) = self
+                    .proxies
+                    .iter()
+                    .find(|p| p.shader == shader && p.proxy == proxy)
+                {
                     p.draw(&self.ctx, cmd, &frame, glyphs, &ranges);
                 }
             } else if let Method::Poly(n) = method {

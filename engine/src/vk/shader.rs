@@ -26,6 +26,7 @@ const SOURCES: &[(&str, &str)] = embed!(
     "common/shading.glsl",
     "common/splat.glsl",
     "ellipsoid_box.vert",
+    "ellipsoid_quad.vert",
     "ellipsoid_sdf.frag",
     "ellipsoid_analytic.frag",
     "box_flat.frag",

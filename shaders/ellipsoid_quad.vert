@@ -1,0 +1,144 @@
+#version 450
+// Tight screen-space proxy of one ellipsoid: the screen-aligned rectangle that bounds its exact
+// perspective silhouette (Sigg et al. 2006), 4 corners (6 indices). It feeds the same fragment
+// shaders as the box proxy (box_ray.glsl with QUAD_PROXY): every pixel centre the silhouette
+// covers is inside the rectangle, and the fragment shader finds the ray's entry into the box
+// itself, so what is drawn is exactly what the box proxy draws, on about half the stamps.
+//
+// The bounds. In view coordinates (eye at 0; rows u, v of the view-projection give NDC x = u·p/
+// f·p, y = v·p/f·p), the plane through the eye with normal u − x·f touches the ellipsoid
+// {c + M s : |s| = 1} (M = R Λ) where ((u − x f)·c)² = |Mᵀ(u − x f)|². With c_u = u·c, m_u = Mᵀu
+// (and so on) that is A x² − 2 B x + C = 0 with A = c_f² − |m_f|², B = c_u c_f − m_u·m_f,
+// C = c_u² − |m_u|², and the discriminant B² − A C expands into two sums of squares,
+//   |m_u × m_f|² + |c_f m_u − c_u m_f|²,
+// free of the cancellation that B² − A C has in f32 for small or thin glyphs far away.
+//
+// Glyphs that reach the near plane (the eye inside or beside them) have no such bound: they get
+// the rectangle of their box clipped to the near plane (its corners in front and its edges'
+// crossings), which is the whole screen with the eye inside the box. So do superquadrics
+// (QUAD_BOUNDS_BOX), which are not inside the ellipsoid of their radii.
+#include "common/glyph.glsl"
+#include "common/frame.glsl"
+
+layout(location = 0) in vec3 in_center;
+layout(location = 1) in float in_radius;
+layout(location = 2) in uvec2 in_ratios;
+layout(location = 3) in uvec2 in_rotation;
+layout(location = 4) in vec4 in_color;
+
+layout(location = 0) out vec3 v_local;     // the pixel's ray meets the quad's plane here
+layout(location = 1) flat out vec3 v_eye_local;
+layout(location = 2) flat out vec3 v_radii;
+layout(location = 3) flat out vec3 v_color;
+layout(location = 4) flat out vec3 v_forward_local;
+layout(location = 5) flat out uint v_inside;
+layout(location = 10) flat out float v_size_px;
+#ifdef DEBUG_OUTPUTS
+layout(location = 6) flat out mat3 v_to_world;
+#endif
+
+const float BOX_MARGIN = 1.02;
+
+// Rectangle (x0, y0, x1, y1) in NDC of the box {c + R (h ∘ s) : |s|∞ ≤ 1} clipped to view
+// depth ≥ near: the extremes of a convex polytope's projection are at its vertices.
+vec4 clipped_box_rect(vec3 c, mat3 R, vec3 half_size, vec3 row0, vec3 row1, vec3 f,
+                      float near) {
+    vec3 corner_view[8];  // (u·p, v·p, f·p) of each corner
+    for (int i = 0; i < 8; ++i) {
+        vec3 s = vec3(i & 1, (i >> 1) & 1, (i >> 2) & 1) * 2.0 - 1.0;
+        vec3 p = c + R * (s * half_size);
+        corner_view[i] = vec3(dot(row0, p), dot(row1, p), dot(f, p));
+    }
+    vec4 rect = vec4(1e30, 1e30, -1e30, -1e30);
+    for (int i = 0; i < 8; ++i) {
+        vec3 a = corner_view[i];
+        if (a.z >= near) {
+            vec2 ndc = a.xy / a.z;
+            rect = vec4(min(rect.xy, ndc), max(rect.zw, ndc));
+        }
+        for (int bit = 1; bit < 8; bit <<= 1) {
+            if ((i & bit) != 0) continue;
+            vec3 b = corner_view[i | bit];
+            if ((a.z - near) * (b.z - near) < 0.0) {
+                vec2 ndc = mix(a.xy, b.xy, (near - a.z) / (b.z - a.z)) / near;
+                rect = vec4(min(rect.xy, ndc), max(rect.zw, ndc));
+            }
+        }
+    }
+    return rect;
+}
+
+void main() {
+    mat3 R = rotation_matrix(unpack_rotation(in_rotation));
+    vec3 radii = unpack_radii(in_radius, in_ratios);
+    vec3 half_size = radii * BOX_MARGIN;
+    mat3 Rt = transpose(R);
+    vec3 eye = frame.eye_near.xyz;
+    float near = frame.eye_near.w;
+    vec3 eye_local = Rt * (eye - in_center);
+    vec3 f = frame.forward.xyz;
+    mat4 vp = frame.view_proj;
+    vec3 row0 = vec3(vp[0][0], vp[1][0], vp[2][0]);
+    vec3 row1 = vec3(vp[0][1], vp[1][1], vp[2][1]);
+
+    vec3 c = in_center - eye;
+    float c_f = dot(f, c);
+    vec3 m_f = radii * (Rt * f);  // Mᵀf = Λ Rᵀ f
+    float extent_f = length(m_f);  // half depth extent of the ellipsoid along f
+    vec4 rect;
+#ifdef QUAD_BOUNDS_BOX
+    // Superquadrics fill their box beyond the ellipsoid of the same radii: bound the box.
+    float reach_f = dot(half_size, abs(Rt * f));  // the box's half depth extent
+    bool near_cut = c_f - reach_f <= near * 1.001;
+    bool box_bounds = true;
+#else
+    float reach_f = extent_f * BOX_MARGIN;
+    bool near_cut = c_f - extent_f <= near * 1.001;
+    bool box_bounds = near_cut;
+#endif
+    if (box_bounds) {
+        rect = clipped_box_rect(c, R, half_size, row0, row1, f, near);
+    } else {
+        vec3 m_u = radii * (Rt * row0), m_v = radii * (Rt * row1);
+        float c_u = dot(row0, c), c_v = dot(row1, c);
+        float A = (c_f - extent_f) * (c_f + extent_f);
+        vec3 wu = c_f * m_u - c_u * m_f, wv = c_f * m_v - c_v * m_f;
+        vec3 xu = cross(m_u, m_f), xv = cross(m_v, m_f);
+        float hu = sqrt(dot(xu, xu) + dot(wu, wu)), hv = sqrt(dot(xv, xv) + dot(wv, wv));
+        float Bu = c_u * c_f - dot(m_u, m_f), Bv = c_v * c_f - dot(m_v, m_f);
+        rect = vec4(Bu - hu, Bv - hv, Bu + hu, Bv + hv) / A;
+        // A fraction of a pixel of slack for the fragment tests' own rounding (and the SDF's
+        // hit tolerance, 1e-4 of the glyph's size) at the silhouette.
+        // (one pixel is |row0| / a of NDC x and |row1| / a of y, a = background.a).
+        vec2 pixel = vec2(length(row0), length(row1)) / max(frame.background.a, 1e-30);
+        vec2 pad = (rect.zw - rect.xy) * 1e-3 + 0.1 * pixel;
+        rect += vec4(-pad, pad);
+    }
+    // Off screen, or nothing in front of the near plane: a degenerate quad draws nothing.
+    bool visible = rect.x <= 1.0 && rect.y <= 1.0 && rect.z >= -1.0 && rect.w >= -1.0
+                   && rect.x <= rect.z && c_f + reach_f >= near;
+    rect = clamp(rect, -1.0, 1.0);
+    vec2 ndc = vec2((gl_VertexIndex & 1) == 0 ? rect.x : rect.z,
+                    (gl_VertexIndex & 2) == 0 ? rect.y : rect.w);
+
+    // The quad lies in the plane at the glyph centre's view depth (at its far end when the near
+    // plane cuts the glyph, always in front of the eye); its corner is where the corner's ray
+    // meets it, so the interpolated v_local is where each pixel's ray meets that plane, near the
+    // glyph. The fragment's ray direction is v_local − v_eye_local: the plane must not be much
+    // nearer the eye than the glyph's size, or that difference loses the direction's precision.
+    vec3 ray = f + ndc.x * row0 / dot(row0, row0) + ndc.y * row1 / dot(row1, row1);
+    float depth = near_cut ? max(2.0 * near, c_f + reach_f) : c_f;
+    v_local = eye_local + depth * (Rt * ray);
+    v_eye_local = eye_local;
+    v_radii = radii;
+    v_color = in_color.rgb;
+    v_forward_local = Rt * f;
+    v_inside = near_cut ? 1u : 0u;
+    v_size_px = max(max(radii.x, radii.y), radii.z) * frame.background.a
+                / max(length(eye_local), 1e-30);
+#ifdef DEBUG_OUTPUTS
+    v_to_world = R;
+#endif
+    gl_Position = visible ? frame.view_proj * vec4(eye + depth * ray, 1.0)
+                          : vec4(2.0, 2.0, 0.5, 1.0);
+}
