@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 use common::*;
+use glyphmarch::render::Culling;
 use glyphmarch::{Method, Renderer, Scene, SdfSettings};
 
 fn out_dir(name: &str) -> PathBuf {
@@ -228,9 +229,9 @@ fn frustum_culling_drops_vertices_and_keeps_the_image() {
     let mut renderer = Renderer::new(&ctx, &scene, (120, 120)).unwrap();
     let camera = scene.camera_or_default();
     for method in [Method::Sdf(SdfSettings::default()), Method::Poly(100)] {
-        renderer.set_culling(true);
+        renderer.set_culling(Culling::Frustum).unwrap();
         let a = renderer.render(method, &camera).unwrap();
-        renderer.set_culling(false);
+        renderer.set_culling(Culling::None).unwrap();
         let b = renderer.render(method, &camera).unwrap();
         assert!(a.coverage(scene.background).iter().any(|&c| c));
         assert_eq!(a.rgba, b.rgba, "{method}: culling changed the image");

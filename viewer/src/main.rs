@@ -7,6 +7,7 @@ use std::sync::Arc;
 use clap::{Args, Parser, Subcommand};
 use glyphmarch::accuracy::{self, AccuracyConfig, Truth};
 use glyphmarch::bench::{self, BarProgress, BenchConfig};
+use glyphmarch::render::Culling;
 use glyphmarch::scene::field::{
     Extent, Frame, NegativePolicy, ScaleSpec, SliceSpec, TensorFieldSpec, TensorOrder,
 };
@@ -210,8 +211,12 @@ struct BenchArgs {
     /// measured in the same run (cancels part of the machine's speed, not all of it).
     #[arg(long)]
     normalize_by: Option<String>,
-    /// Draw every glyph brick, also those outside the view frustum (to measure culling).
-    #[arg(long)]
+    /// How glyphs are culled: none, frustum (bricks outside the view; default) or occlusion
+    /// (GPU occlusion culling per glyph, two-phase, for the raster methods).
+    #[arg(long, value_parser = parse_cull, default_value = "frustum")]
+    cull: Culling,
+    /// Same as --cull none (kept for older scripts).
+    #[arg(long, conflicts_with = "cull")]
     no_cull: bool,
     #[command(flatten)]
     device: DeviceArgs,
@@ -261,6 +266,8 @@ impl BenchArgs {
         }
         if self.no_cull {
             a.push("--no-cull".into());
+        } else {
+            a.extend(["--cull".into(), self.cull.name().into()]);
         }
         if let Some(d) = &self.device.device {
             a.extend(["--device".into(), d.clone()]);
@@ -284,6 +291,10 @@ fn load_scene(path: Option<&std::path::Path>, field: &FieldArgs) -> Result<Scene
             "give a scene file, or a tensor field (--evals and --evecs, or --tensor)".into(),
         )),
     }
+}
+
+fn parse_cull(s: &str) -> Result<Culling, String> {
+    Culling::parse(s).ok_or_else(|| format!("{s:?}: expected none, frustum or occlusion"))
 }
 
 fn parse_rgb(s: &str) -> Result<[f64; 3], String> {
@@ -321,6 +332,10 @@ enum Command {
         /// Image size WxH (default: the scene's `size`, else 512x512).
         #[arg(long, value_parser = parse_size)]
         size: Option<(u32, u32)>,
+        /// none, frustum (default) or occlusion (a single frame has no history: the late
+        /// pass draws what the empty early pass could not hide).
+        #[arg(long, value_parser = parse_cull, default_value = "frustum")]
+        cull: Culling,
         #[command(flatten)]
         device: DeviceArgs,
     },
@@ -340,6 +355,9 @@ enum Command {
         /// fifo (vsync), mailbox or immediate; unsupported modes fall back to fifo.
         #[arg(long, default_value = "fifo")]
         present: PresentMode,
+        /// none, frustum (default) or occlusion (GPU occlusion culling per glyph).
+        #[arg(long, value_parser = parse_cull, default_value = "frustum")]
+        cull: Culling,
         /// Run this many frames, then exit.
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         frames: Option<u64>,
@@ -493,6 +511,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             out,
             method,
             size,
+            cull,
             device,
         } => {
             let method: Method = method.parse()?;
@@ -507,6 +526,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 .unwrap_or(glyphmarch::scene::DEFAULT_SIZE);
             let ctx = open(&device)?;
             let mut renderer = Renderer::new(&ctx, &scene, size)?;
+            renderer.set_culling(cull)?;
             let image = renderer.render(method, &scene.camera_or_default())?;
             image.save_png(&out)?;
             eprintln!(
@@ -526,6 +546,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             method,
             size,
             present,
+            cull,
             frames,
             screenshot,
             rotate,
@@ -555,6 +576,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 frames,
                 screenshot,
                 rotate,
+                cull,
                 script_resizes,
                 script_keys,
                 validation: device.validation
@@ -703,7 +725,7 @@ fn bench_command(a: &BenchArgs) -> Result<(), Error> {
         rounds: a.rounds,
         progress: !a.quiet,
         frames_per_cell: a.frames,
-        culling: !a.no_cull,
+        cull: if a.no_cull { Culling::None } else { a.cull },
         ..Default::default()
     };
     let options = bench::compare::GateOptions {

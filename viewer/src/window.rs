@@ -66,6 +66,7 @@ pub struct ViewOptions {
     /// `--frames`: where the last frame goes; otherwise where `s` saves.
     pub screenshot: Option<PathBuf>,
     pub rotate: bool,
+    pub cull: glyphmarch::render::Culling,
     pub script_resizes: bool,
     /// Key names applied one per few frames (`1`–`5`, `c`, `r`, `s`, `esc`), comma-separated.
     pub script_keys: Option<String>,
@@ -322,6 +323,7 @@ impl Viewer {
         let size = window.inner_size();
         self.window_size = (size.width, size.height);
         let mut renderer = Renderer::new(&ctx, &self.options.scene, (w, h))?;
+        renderer.set_culling(self.options.cull)?;
         renderer.prepare(self.method)?;
         let presenter = Presenter::new(&ctx, surface, self.options.present, self.window_size, 2)?;
         eprintln!(

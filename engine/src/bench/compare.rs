@@ -142,10 +142,10 @@ fn check_comparable(baseline: &BenchSummary, run: &BenchSummary) -> Result<()> {
             run.frames_per_cell, baseline.frames_per_cell
         ));
     }
-    if baseline.culling != run.culling {
+    if baseline.culling != run.culling || baseline.cull != run.cull {
         problems.push(format!(
             "culling {} vs baseline's {}",
-            run.culling, baseline.culling
+            run.cull, baseline.cull
         ));
     }
     if problems.is_empty() {

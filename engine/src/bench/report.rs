@@ -123,6 +123,46 @@ pub fn markdown_table(summary: &BenchSummary) -> String {
         }
         s.push('\n');
     }
+    // Where the time goes: shaded fragment invocations (lavapipe counts 4×4 stamps × 16) per
+    // frame against the pixels the glyphs cover, and the vertex invocations.
+    if summary
+        .cells
+        .iter()
+        .any(|c| c.fragments_per_frame.is_some() || c.covered_px.is_some())
+    {
+        s.push_str(
+            "\nPer frame: fragment invocations / covered pixels (first view) / vertex invocations\n\n| glyphs |",
+        );
+        for m in &methods {
+            s.push_str(&format!(" {m} |"));
+        }
+        s.push_str("\n|---:|");
+        for _ in &methods {
+            s.push_str("---:|");
+        }
+        s.push('\n');
+        let counts: BTreeSet<usize> = summary.cells.iter().map(|c| c.count).collect();
+        let num = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{v:.0}"));
+        for n in counts {
+            s.push_str(&format!("| {n} |"));
+            for m in &methods {
+                match summary
+                    .cells
+                    .iter()
+                    .find(|c| c.count == n && &c.method == m)
+                {
+                    Some(c) => s.push_str(&format!(
+                        " {} / {} / {} |",
+                        num(c.fragments_per_frame),
+                        num(c.covered_px.map(|p| p as f64)),
+                        num(c.vertices_per_frame)
+                    )),
+                    None => s.push_str(" – |"),
+                }
+            }
+            s.push('\n');
+        }
+    }
     s
 }
 

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::stats::{summarize, Summary};
 use crate::error::{Error, Result};
-use crate::render::{Method, Proxy, Renderer};
+use crate::render::{Culling, Method, Proxy, Renderer};
 use crate::scene::{Scene, TensorGrid, ELLIPSOID_INSTANCE_BYTES};
 use crate::vk::frame::FrameRing;
 use crate::vk::{Context, DeviceInfo};
@@ -45,8 +45,9 @@ pub struct BenchConfig {
     /// advancing 1/60 s per frame: the camera path, and so the pipeline-statistics counters,
     /// are then identical on every run (what the perf gate compares exactly).
     pub frames_per_cell: Option<u32>,
-    /// View-frustum culling of glyph bricks (on by default; off to measure what it saves).
-    pub culling: bool,
+    /// How glyphs are culled (frustum culling of bricks by default; none to measure what it
+    /// saves; occlusion for GPU occlusion culling per glyph).
+    pub cull: Culling,
 }
 
 impl Default for BenchConfig {
@@ -64,7 +65,7 @@ impl Default for BenchConfig {
             frames_in_flight: 2,
             progress: true,
             frames_per_cell: None,
-            culling: true,
+            cull: Culling::Frustum,
         }
     }
 }
@@ -103,6 +104,9 @@ pub struct CellResult {
     /// (`bench --count-instructions`; see `bench::instructions`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub instructions_per_frame: Option<f64>,
+    /// Pixels the glyphs cover at the camera path's first view (one frame read back).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub covered_px: Option<u64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -122,9 +126,12 @@ pub struct BenchSummary {
     /// Timed frames per cell when the run used a fixed camera path (`--frames`).
     #[serde(default)]
     pub frames_per_cell: Option<u32>,
-    /// Whether glyph bricks outside the view frustum were culled.
+    /// Whether glyph bricks outside the view frustum were culled (`cull` is not "none").
     #[serde(default = "yes")]
     pub culling: bool,
+    /// How glyphs were culled: "none", "frustum" or "occlusion".
+    #[serde(default = "frustum")]
+    pub cull: String,
     pub scene: String,
     pub cells: Vec<CellResult>,
     /// The build that ran (`git rev-parse HEAD` when it was compiled, else "unknown").
@@ -222,7 +229,7 @@ pub fn run(
     let mut frames_out = Vec::new();
     for (count, scene) in scenes {
         let mut renderer = Renderer::new(ctx, &scene, config.size)?;
-        renderer.set_culling(config.culling);
+        renderer.set_culling(config.cull)?;
         for m in &config.methods {
             renderer.prepare(*m)?;
         }
@@ -346,8 +353,14 @@ pub fn run(
                 }
             }
         }
+        // One more frame per method at the path's first view, read back: the pixels the
+        // glyphs cover (what `fragments_per_frame`, the shaded invocations, is spent on).
+        let first_view = base.orbit(pivot, up, 0.0);
         for cell in cells {
-            cells_out.push(summarize_cell(&cell, config.size));
+            let mut result = summarize_cell(&cell, config.size);
+            let image = renderer.render(cell.method, &first_view)?;
+            result.covered_px = Some(image.depth.iter().filter(|&&d| d > 0.0).count() as u64);
+            cells_out.push(result);
             frames_out.extend(cell.samples);
         }
     }
@@ -369,7 +382,8 @@ pub fn run(
         rounds,
         rotation_period_s: config.rotation_period_s,
         frames_per_cell: config.frames_per_cell,
-        culling: config.culling,
+        culling: config.cull != Culling::None,
+        cull: config.cull.name().into(),
         scene: match &config.scene {
             Some((label, _)) => label.clone(),
             None => format!("tensor_grid seed {} spacing 1 scale 0.9", config.seed),
@@ -379,6 +393,10 @@ pub fn run(
         instructions_environment: None,
     };
     Ok((summary, frames_out))
+}
+
+fn frustum() -> String {
+    Culling::Frustum.name().into()
 }
 
 fn yes() -> bool {
@@ -430,5 +448,6 @@ fn summarize_cell(cell: &Cell, size: (u32, u32)) -> CellResult {
         bytes_per_glyph: ELLIPSOID_INSTANCE_BYTES,
         shared_bytes,
         instructions_per_frame: None,
+        covered_px: None,
     }
 }

@@ -17,7 +17,7 @@ use super::target::{Attachments, DEPTH_FORMAT};
 use super::FRONT_FACE;
 use crate::error::Result;
 use crate::scene::FrameConstants;
-use crate::vk::command::{bind_pipeline, draw_indexed_instanced};
+use crate::vk::command::{bind_pipeline, draw_indexed_indirect_instanced, draw_indexed_instanced};
 use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline, SpecValue};
 use crate::vk::{Buffer, Context};
 
@@ -225,6 +225,33 @@ impl ProxyPass {
             (&self.indices, vk::IndexType::UINT16),
             self.index_count,
             ranges,
+        );
+    }
+}
+
+impl ProxyPass {
+    /// Indices per proxy (the indirect draws' index count).
+    pub fn index_count(&self) -> u32 {
+        self.index_count
+    }
+
+    /// Draws the records in `list` that the indirect command at `args` names (occlusion
+    /// culling's early or late pass).
+    pub fn draw_listed(
+        &self,
+        ctx: &Context,
+        cmd: vk::CommandBuffer,
+        frame: &FrameConstants,
+        list: &Buffer,
+        args: (&Buffer, u64),
+    ) {
+        bind_pipeline(ctx, cmd, &self.pipeline, frame);
+        draw_indexed_indirect_instanced(
+            ctx,
+            cmd,
+            &[list],
+            (&self.indices, vk::IndexType::UINT16),
+            args,
         );
     }
 }

@@ -13,7 +13,7 @@ use super::FRONT_FACE;
 use crate::error::{Error, Result};
 use crate::mesh::repulsion_sphere;
 use crate::scene::FrameConstants;
-use crate::vk::command::{bind_pipeline, draw_indexed_instanced};
+use crate::vk::command::{bind_pipeline, draw_indexed_indirect_instanced, draw_indexed_instanced};
 use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline};
 use crate::vk::{Buffer, Context};
 
@@ -110,6 +110,31 @@ impl MeshPass {
             (&self.indices, vk::IndexType::UINT32),
             self.index_count,
             ranges,
+        );
+    }
+
+    /// Indices per sphere (the indirect draws' index count).
+    pub fn index_count(&self) -> u32 {
+        self.index_count
+    }
+
+    /// Draws the records in `list` that the indirect command at `args` names (occlusion
+    /// culling's early or late pass).
+    pub fn draw_listed(
+        &self,
+        ctx: &Context,
+        cmd: vk::CommandBuffer,
+        frame: &FrameConstants,
+        list: &Buffer,
+        args: (&Buffer, u64),
+    ) {
+        bind_pipeline(ctx, cmd, &self.pipeline, frame);
+        draw_indexed_indirect_instanced(
+            ctx,
+            cmd,
+            &[&self.vertices, list],
+            (&self.indices, vk::IndexType::UINT32),
+            args,
         );
     }
 }

@@ -6,6 +6,7 @@ pub mod culling;
 pub mod instances;
 pub mod mesh;
 pub mod method;
+pub mod occlusion;
 pub mod splat;
 pub mod target;
 
@@ -19,6 +20,7 @@ pub use method::{
     poly_level, DistanceBound, Method, NormalMethod, Proxy, SdfSettings, SplatMarch, SplatSettings,
     POLY_LEVELS,
 };
+pub use occlusion::Culling;
 pub use target::{Attachments, RenderTarget, RenderedImage};
 
 use crate::error::Result;
@@ -29,6 +31,7 @@ use box_proxy::{ProxyPass, ProxyShader};
 use culling::{build_bricks, visible_ranges, Brick, Frustum};
 use instances::InstanceBuffer;
 use mesh::MeshPass;
+use occlusion::{OcclusionCuller, LATE_DRAW};
 use splat::SplatPass;
 
 /// Triangles wound counter-clockwise seen from outside face the camera. The projection negates
@@ -75,8 +78,10 @@ pub struct Renderer {
     show_cones: bool,
     /// The ellipsoid instances in spatial bricks, for culling and level of detail.
     bricks: Vec<Brick>,
-    /// Draw only bricks in the view frustum (default on).
-    culling: bool,
+    /// Which glyphs are skipped (default: bricks outside the view frustum).
+    culling: Culling,
+    /// The per-glyph occlusion culler, built when occlusion culling is first used.
+    occlusion: Option<OcclusionCuller>,
 }
 
 impl Renderer {
@@ -111,7 +116,8 @@ impl Renderer {
             splats: Vec::new(),
             show_cones: true,
             bricks,
-            culling: true,
+            culling: Culling::Frustum,
+            occlusion: None,
         })
     }
 
@@ -164,9 +170,42 @@ impl Renderer {
         self.cones.as_ref().map_or(0, |c| c.count)
     }
 
-    /// Turns view-frustum culling of ellipsoid bricks on or off (on by default).
-    pub fn set_culling(&mut self, on: bool) {
-        self.culling = on;
+    /// Chooses how glyphs are culled (frustum culling of bricks by default). Occlusion culling
+    /// needs buffer device addresses and `drawIndirectFirstInstance`; it applies to the raster
+    /// methods (proxies and `polyN`), the others keep frustum culling.
+    pub fn set_culling(&mut self, culling: Culling) -> Result<()> {
+        if culling == Culling::Occlusion && !self.ctx.info.occlusion_culling {
+            return Err(crate::error::Error::MissingFeature(format!(
+                "--cull occlusion needs bufferDeviceAddress and drawIndirectFirstInstance \
+                 (device {})",
+                self.ctx.info.name
+            )));
+        }
+        self.culling = culling;
+        Ok(())
+    }
+
+    pub fn culling(&self) -> Culling {
+        self.culling
+    }
+
+    /// With occlusion culling: the glyphs the early and the late pass drew in the last
+    /// finished frame (read from the device; call after the frame's fence).
+    pub fn occlusion_drawn(&self) -> Result<Option<(u32, u32)>> {
+        self.occlusion.as_ref().map(|o| o.drawn()).transpose()
+    }
+
+    /// Whether `method` is drawn with occlusion culling under the current setting.
+    fn occlusion_culls(&self, method: Method) -> bool {
+        self.culling == Culling::Occlusion
+            && matches!(
+                method,
+                Method::Sdf(_)
+                    | Method::Analytic(_)
+                    | Method::Boxes(_)
+                    | Method::Superquadric { .. }
+                    | Method::Poly(_)
+            )
     }
 
     /// Shows or hides the cones in frames recorded from now on (shown by default).
@@ -189,6 +228,9 @@ impl Renderer {
             for p in &mut self.splats {
                 p.resize(&self.ctx, size)?;
             }
+            if let Some(o) = &mut self.occlusion {
+                o.resize(&self.ctx, size)?;
+            }
         }
         Ok(())
     }
@@ -205,6 +247,10 @@ impl Renderer {
         }
         if self.ellipsoids.is_none() {
             return Ok(());
+        }
+        if self.occlusion_culls(method) && self.occlusion.is_none() {
+            let size = self.size();
+            self.occlusion = Some(OcclusionCuller::new(&self.ctx, self.glyph_count(), size)?);
         }
         if let Some((shader, proxy)) = proxy_shader(method) {
             if !self
@@ -284,11 +330,41 @@ impl Renderer {
         if let (Some(p), Some(glyphs)) = (splat, &self.ellipsoids) {
             p.record_compute(&self.ctx, cmd, &frame, glyphs);
         }
-        self.target.begin(cmd, self.background);
+        let occlusion = self
+            .occlusion
+            .as_ref()
+            .filter(|_| self.occlusion_culls(method));
+        if let (Some(occ), Some(glyphs)) = (occlusion, &self.ellipsoids) {
+            self.record_occlusion_culled(cmd, method, &frame, glyphs, occ);
+        } else {
+            self.target.begin(cmd, self.background);
+            self.record_ellipsoids(cmd, method, camera, &frame, splat);
+        }
+        // Cones are always sphere-traced, whatever the ellipsoids' method; both write true
+        // depth, so they cut each other correctly.
+        if let Some(cones) = self.cones.as_ref().filter(|_| self.show_cones) {
+            if let Some(p) = self.proxies.iter().find(|p| p.shader == CONE_SHADER) {
+                p.draw(&self.ctx, cmd, &frame, cones, &[(0, cones.count)]);
+            }
+        }
+        self.target.end(cmd);
+        self.ctx.end_label(cmd);
+    }
+
+    /// The ellipsoids' draws inside the target's rendering, culled by bricks or not at all.
+    fn record_ellipsoids(
+        &self,
+        cmd: vk::CommandBuffer,
+        method: Method,
+        camera: &Camera,
+        frame: &FrameConstants,
+        splat: Option<&SplatPass>,
+    ) {
+        let frame = *frame;
         if let Some(glyphs) = &self.ellipsoids {
             let (w, h) = self.size();
             let frustum = Frustum::new(camera, w as f64 / h as f64, self.near_plane(camera));
-            let ranges = if self.culling {
+            let ranges = if self.culling != Culling::None {
                 visible_ranges(&self.bricks, &frustum)
             } else {
                 vec![(0, glyphs.count)]
@@ -311,15 +387,49 @@ impl Renderer {
                 p.record_draw(&self.ctx, cmd, &frame, glyphs);
             }
         }
-        // Cones are always sphere-traced, whatever the ellipsoids' method; both write true
-        // depth, so they cut each other correctly.
-        if let Some(cones) = self.cones.as_ref().filter(|_| self.show_cones) {
-            if let Some(p) = self.proxies.iter().find(|p| p.shader == CONE_SHADER) {
-                p.draw(&self.ctx, cmd, &frame, cones, &[(0, cones.count)]);
+    }
+
+    /// A raster method's ellipsoids with two-phase occlusion culling (see `occlusion`): the
+    /// early draw, the depth pyramid and late cull between two renderings, the late draw. Ends
+    /// inside the second rendering.
+    fn record_occlusion_culled(
+        &self,
+        cmd: vk::CommandBuffer,
+        method: Method,
+        frame: &FrameConstants,
+        glyphs: &InstanceBuffer,
+        occ: &OcclusionCuller,
+    ) {
+        let proxy = proxy_shader(method).and_then(|(shader, proxy)| {
+            self.proxies
+                .iter()
+                .find(|p| p.shader == shader && p.proxy == proxy)
+        });
+        let mesh = match method {
+            Method::Poly(n) => self.poly.get(&n),
+            _ => None,
+        };
+        let index_count = match (proxy, mesh) {
+            (Some(p), _) => p.index_count(),
+            (None, Some(m)) => m.index_count(),
+            (None, None) => 0,
+        };
+        let draw = |offset: u64| {
+            if let Some(p) = proxy {
+                p.draw_listed(&self.ctx, cmd, frame, &occ.list, (&occ.draws, offset));
+            } else if let Some(m) = mesh {
+                m.draw_listed(&self.ctx, cmd, frame, &occ.list, (&occ.draws, offset));
             }
-        }
+        };
+        occ.record_early(&self.ctx, cmd, frame, glyphs, index_count);
+        self.target.begin(cmd, self.background);
+        draw(0);
         self.target.end(cmd);
-        self.ctx.end_label(cmd);
+        self.target.copy_depth(cmd, occ.depth_buffer());
+        let box_bounds = matches!(method, Method::Boxes(_) | Method::Superquadric { .. });
+        occ.record_late(&self.ctx, cmd, box_bounds);
+        self.target.resume(cmd);
+        draw(LATE_DRAW);
     }
 
     /// `polyauto`: each visible brick drawn with the sphere resolution its largest glyph needs
@@ -337,7 +447,7 @@ impl Renderer {
         let near = self.near_plane(camera);
         let mut by_level: HashMap<u32, Vec<(u32, u32)>> = HashMap::new();
         for b in &self.bricks {
-            if self.culling && !frustum.sphere_visible(b.center, b.radius) {
+            if self.culling != Culling::None && !frustum.sphere_visible(b.center, b.radius) {
                 continue;
             }
             let dist = frustum.distance(b.center, b.radius).max(near);

@@ -234,12 +234,17 @@ impl RenderTarget {
             dst_access: A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
         });
         transition_images(&self.ctx, cmd, &transitions);
+        self.render(cmd, vk::AttachmentLoadOp::CLEAR, background);
+    }
+
+    /// Begins dynamic rendering on the target's attachments (already in attachment layouts).
+    fn render(&self, cmd: vk::CommandBuffer, load_op: vk::AttachmentLoadOp, background: [f32; 3]) {
         let extent = self.extent();
         let attachment = |view, clear: [f32; 4]| {
             vk::RenderingAttachmentInfo::default()
                 .image_view(view)
                 .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
-                .load_op(vk::AttachmentLoadOp::CLEAR)
+                .load_op(load_op)
                 .store_op(vk::AttachmentStoreOp::STORE)
                 .clear_value(vk::ClearValue {
                     color: vk::ClearColorValue { float32: clear },
@@ -255,7 +260,7 @@ impl RenderTarget {
         let depth_attachment = vk::RenderingAttachmentInfo::default()
             .image_view(self.depth.view)
             .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
-            .load_op(vk::AttachmentLoadOp::CLEAR)
+            .load_op(load_op)
             .store_op(vk::AttachmentStoreOp::STORE)
             .clear_value(vk::ClearValue {
                 depth_stencil: vk::ClearDepthStencilValue {
@@ -277,6 +282,69 @@ impl RenderTarget {
 
     pub fn end(&self, cmd: vk::CommandBuffer) {
         end_rendering(&self.ctx, cmd);
+    }
+
+    /// Copies the depth drawn so far into `buffer` (f32 per pixel, row-major) between `end`
+    /// and `resume`: the base of the occlusion culler's depth pyramid.
+    pub fn copy_depth(&self, cmd: vk::CommandBuffer, buffer: &Buffer) {
+        use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
+        let tests = S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS;
+        type Sync = (vk::PipelineStageFlags2, vk::AccessFlags2);
+        let depth = |from, to, src: Sync, dst: Sync| ImageTransition {
+            image: self.depth.raw,
+            aspect: vk::ImageAspectFlags::DEPTH,
+            from,
+            to,
+            src_stage: src.0,
+            src_access: src.1,
+            dst_stage: dst.0,
+            dst_access: dst.1,
+        };
+        transition_images(
+            &self.ctx,
+            cmd,
+            &[depth(
+                vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
+                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                (tests, A::DEPTH_STENCIL_ATTACHMENT_WRITE),
+                (S::COPY, A::TRANSFER_READ),
+            )],
+        );
+        copy_image_to_buffer(
+            &self.ctx,
+            cmd,
+            &self.depth,
+            vk::ImageAspectFlags::DEPTH,
+            buffer,
+        );
+        transition_images(
+            &self.ctx,
+            cmd,
+            &[depth(
+                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
+                (S::COPY, A::empty()),
+                (
+                    tests,
+                    A::DEPTH_STENCIL_ATTACHMENT_READ | A::DEPTH_STENCIL_ATTACHMENT_WRITE,
+                ),
+            )],
+        );
+    }
+
+    /// Starts rendering again on top of what was drawn before `end` (colour and depth kept).
+    pub fn resume(&self, cmd: vk::CommandBuffer) {
+        use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
+        memory_barrier(
+            &self.ctx,
+            cmd,
+            (S::COLOR_ATTACHMENT_OUTPUT, A::COLOR_ATTACHMENT_WRITE),
+            (
+                S::COLOR_ATTACHMENT_OUTPUT,
+                A::COLOR_ATTACHMENT_READ | A::COLOR_ATTACHMENT_WRITE,
+            ),
+        );
+        self.render(cmd, vk::AttachmentLoadOp::LOAD, [0.0; 3]);
     }
 
     /// Copies colour and depth into the host-visible read-back buffers (after `end`).

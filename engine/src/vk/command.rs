@@ -335,6 +335,34 @@ pub fn draw_indexed_indirect(
     }
 }
 
+/// One indexed, instanced draw whose counts the device wrote: the `VkDrawIndexedIndirectCommand`
+/// at byte `offset` of `args`, with vertex buffers bound as for `draw_indexed_instanced`.
+pub fn draw_indexed_indirect_instanced(
+    ctx: &Context,
+    cmd: vk::CommandBuffer,
+    vertex_buffers: &[&super::Buffer],
+    indices: (&super::Buffer, vk::IndexType),
+    args: (&super::Buffer, u64),
+) {
+    debug_assert!(vertex_buffers.len() <= 2);
+    let mut raws = [vk::Buffer::null(); 2];
+    let n = vertex_buffers.len().min(raws.len());
+    for (raw, b) in raws.iter_mut().zip(vertex_buffers) {
+        *raw = b.raw;
+    }
+    let (raws, offsets) = (&raws[..n], &[0u64; 2][..n]);
+    // SAFETY: inside a dynamic-rendering pass with a bound pipeline whose vertex input matches;
+    // the buffers are live, the argument buffer has INDIRECT_BUFFER usage and 20 bytes at
+    // `offset`, and its instance range lies within the instance buffer (the cull pass sizes it).
+    unsafe {
+        ctx.device.cmd_bind_vertex_buffers(cmd, 0, raws, offsets);
+        ctx.device
+            .cmd_bind_index_buffer(cmd, indices.0.raw, 0, indices.1);
+        ctx.device
+            .cmd_draw_indexed_indirect(cmd, args.0.raw, args.1, 1, 20);
+    }
+}
+
 /// A non-indexed draw without vertex buffers (a full-screen triangle: `vertices` = 3).
 pub fn draw_vertices(ctx: &Context, cmd: vk::CommandBuffer, vertices: u32) {
     // SAFETY: inside a dynamic-rendering pass with a bound pipeline without vertex input.

@@ -48,6 +48,10 @@ pub struct DeviceInfo {
     /// storage buffers: what the compute visibility path (`splat`) needs. Optional.
     #[serde(skip)]
     pub compute_visibility: bool,
+    /// Buffer device addresses and `drawIndirectFirstInstance`: what GPU occlusion culling
+    /// (`--cull occlusion`) needs. Optional.
+    #[serde(skip)]
+    pub occlusion_culling: bool,
 }
 
 /// The Vulkan instance, the chosen device, its one queue and the memory allocator.
@@ -271,6 +275,7 @@ impl Context {
         // SAFETY: query into structs that live through the call.
         unsafe { instance.get_physical_device_features2(chosen.physical, &mut f2) };
         let stats = f2.features.pipeline_statistics_query == vk::TRUE;
+        let first_instance = f2.features.draw_indirect_first_instance == vk::TRUE;
         let visibility = f2.features.shader_int64 == vk::TRUE
             && f2.features.shader_float64 == vk::TRUE
             && f12.buffer_device_address == vk::TRUE
@@ -302,7 +307,8 @@ impl Context {
         let features = vk::PhysicalDeviceFeatures::default()
             .pipeline_statistics_query(stats)
             .shader_int64(visibility)
-            .shader_float64(visibility);
+            .shader_float64(visibility)
+            .draw_indirect_first_instance(first_instance);
         let mut e12 = vk::PhysicalDeviceVulkan12Features::default()
             .host_query_reset(true)
             .buffer_device_address(visibility)
@@ -328,6 +334,7 @@ impl Context {
         let mut chosen = chosen;
         chosen.info.pipeline_statistics = stats;
         chosen.info.compute_visibility = visibility;
+        chosen.info.occlusion_culling = visibility && first_instance;
         Ok((chosen, device, family))
     }
 
@@ -465,6 +472,7 @@ fn describe(instance: &ash::Instance, physical: vk::PhysicalDevice) -> Candidate
             timestamp_valid_bits: chosen.map(|(_, f)| f.timestamp_valid_bits).unwrap_or(0),
             pipeline_statistics: false,
             compute_visibility: false,
+            occlusion_culling: false,
         },
         rank,
         queue_family: chosen.map(|(i, _)| *i),

@@ -25,6 +25,7 @@ const SOURCES: &[(&str, &str)] = embed!(
     "common/box_ray.glsl",
     "common/shading.glsl",
     "common/splat.glsl",
+    "common/cull.glsl",
     "ellipsoid_box.vert",
     "ellipsoid_quad.vert",
     "ellipsoid_sdf.frag",
@@ -38,6 +39,8 @@ const SOURCES: &[(&str, &str)] = embed!(
     "ellipsoid_splat.comp",
     "splat_resolve.vert",
     "splat_resolve.frag",
+    "occlusion_cull.comp",
+    "depth_pyramid.comp",
 );
 
 fn source(name: &str) -> Option<&'static str> {

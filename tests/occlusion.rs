@@ -1,0 +1,131 @@
+//! GPU occlusion culling (`--cull occlusion`): the image is the unculled image, bit for bit, on
+//! the first frame (no history), in steady state, after a camera jump and with the eye inside
+//! the grid, for every raster method; and it does cull (fewer glyphs drawn than exist), with
+//! the validation layer on and silent.
+
+mod common;
+
+use common::*;
+use glam::DVec3;
+use glyphmarch::render::{Culling, RenderedImage};
+use glyphmarch::{Camera, Method, Renderer, Scene};
+
+fn dense_grid() -> Scene {
+    // Glyphs close together so that many hide others; seen along a grid axis.
+    Scene::from_json(
+        r#"{"glyphs": [{"type": "tensor_grid", "count": 3000, "seed": 3, "spacing": 0.6}]}"#,
+    )
+    .unwrap()
+}
+
+/// Pixels whose colour or depth differ.
+fn differing(a: &RenderedImage, b: &RenderedImage) -> usize {
+    (0..a.depth.len())
+        .filter(|&k| {
+            a.rgba[4 * k..4 * k + 4] != b.rgba[4 * k..4 * k + 4]
+                || a.depth[k].to_bits() != b.depth[k].to_bits()
+        })
+        .count()
+}
+
+#[test]
+fn occlusion_culled_images_equal_unculled_ones() {
+    let ctx = context();
+    let scene = dense_grid();
+    let (c, r) = scene.bounding_sphere();
+    let cameras = [
+        (
+            "front",
+            Camera::new(c + DVec3::new(0.3, 0.4, 2.2 * r), c, DVec3::Y, 40.0).unwrap(),
+        ),
+        // A jump to the side: last frame's visible set is mostly wrong.
+        (
+            "jump",
+            Camera::new(c + DVec3::new(2.0 * r, 0.5 * r, 0.7 * r), c, DVec3::Y, 40.0).unwrap(),
+        ),
+        // The same view again: steady state.
+        (
+            "steady",
+            Camera::new(c + DVec3::new(2.0 * r, 0.5 * r, 0.7 * r), c, DVec3::Y, 40.0).unwrap(),
+        ),
+        // The eye inside the grid: glyphs beside and behind it, some cut by the near plane.
+        (
+            "inside",
+            Camera::new(
+                c + DVec3::new(0.1, 0.2, 0.3),
+                c + DVec3::new(1.0, 0.3, -4.0),
+                DVec3::Y,
+                70.0,
+            )
+            .unwrap(),
+        ),
+    ];
+    let size = (160, 160);
+    let mut plain = Renderer::new(&ctx, &scene, size).unwrap();
+    plain.set_culling(Culling::None).unwrap();
+    let mut culled = Renderer::new(&ctx, &scene, size).unwrap();
+    culled.set_culling(Culling::Occlusion).unwrap();
+    let n = culled.glyph_count();
+    let mut culled_somewhere = false;
+    for name in [
+        "sdf",
+        "sdf:proxy=box",
+        "analytic",
+        "boxes",
+        "superquadric",
+        "poly100",
+    ] {
+        let method: Method = name.parse().unwrap();
+        for (view, camera) in &cameras {
+            let want = plain.render(method, camera).unwrap();
+            let got = culled.render(method, camera).unwrap();
+            let (early, late) = culled.occlusion_drawn().unwrap().unwrap();
+            let bad = differing(&got, &want);
+            eprintln!(
+                "{name:14} {view:7}: drawn {early} early + {late} late of {n}, {bad} px differ"
+            );
+            assert_eq!(
+                bad, 0,
+                "{name} {view}: the culled image differs in {bad} pixels"
+            );
+            assert!(
+                early + late <= n,
+                "{name} {view}: more glyphs drawn than exist"
+            );
+            if *view == "steady" {
+                culled_somewhere |= early + late < n * 9 / 10;
+            }
+        }
+    }
+    assert!(
+        culled_somewhere,
+        "occlusion culling never skipped a tenth of the glyphs"
+    );
+    // Switching back to frustum culling draws the same image again.
+    culled.set_culling(Culling::Frustum).unwrap();
+    let camera = &cameras[0].1;
+    let a = culled.render(Method::EXACT, camera).unwrap();
+    let b = plain.render(Method::EXACT, camera).unwrap();
+    assert_eq!(differing(&a, &b), 0);
+    drop(plain);
+    drop(culled);
+    assert_clean(&ctx);
+}
+
+#[test]
+fn occlusion_culling_of_a_scene_without_ellipsoids_builds_nothing() {
+    let ctx = context();
+    let scene = Scene::from_json(
+        r#"{"glyphs": [{"type": "cone", "center": [0, 0, 0], "axes": [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+            "half_angle_deg": 15, "half_size": 1.0, "color": [0.9, 0.9, 0.4]}]}"#,
+    )
+    .unwrap();
+    let mut r = Renderer::new(&ctx, &scene, (64, 64)).unwrap();
+    r.set_culling(Culling::Occlusion).unwrap();
+    let camera = scene.camera_or_default();
+    let img = r.render("sdf".parse().unwrap(), &camera).unwrap();
+    assert!(img.coverage(scene.background).iter().any(|&c| c));
+    assert_eq!(r.occlusion_drawn().unwrap(), None);
+    drop(r);
+    assert_clean(&ctx);
+}
