@@ -6,8 +6,8 @@
 #
 #   bash benches/fury_side_by_side.sh [SECONDS] [OUT_DIR]
 #
-# Prints a Markdown table: FURY's sdf and poly724 FPS, and glyphmarch's sdf, analytic, splat,
-# splat:march=sdf and poly724 on the exported scene (SDF glyph sizes for the ray methods, the
+# Prints a Markdown table: FURY's sdf and poly724 FPS, and glyphmarch's sdf:proxy=box (the
+# paper's proxies), sdf, analytic, splat, splat:march=sdf and poly724 on the exported scene (SDF glyph sizes for the ray methods, the
 # polygon sizes for poly724), with each glyphmarch method's ratio to FURY's sdf (and poly724's
 # to FURY's poly724).
 set -euo pipefail
@@ -31,7 +31,8 @@ for N in 1000 10000; do
     DISPLAY=:79 "$PEER_PY" "$PEER/fury_bench.py" --method $M --n $N --seconds "$SECS" --msaa 0 \
       --json "$OUT/fury.jsonl" >/dev/null 2>&1
     if [ $M = sdf ]; then
-      "$GM" bench --scene "$OUT/sdf$N.json" --methods sdf,analytic,splat,splat:march=sdf \
+      "$GM" bench --scene "$OUT/sdf$N.json" \
+        --methods sdf:proxy=box,sdf,analytic,splat,splat:march=sdf \
         --seconds "$SECS" --size 500x500 --quiet --out "$OUT/gm_sdf_$N" >/dev/null 2>&1
     else
       "$GM" bench --scene "$OUT/poly$N.json" --methods poly724 --seconds "$SECS" --size 500x500 \

@@ -19,12 +19,21 @@
 // (QUAD_BOUNDS_BOX), which are not inside the ellipsoid of their radii.
 #include "common/glyph.glsl"
 #include "common/frame.glsl"
-
+#ifdef LISTED_INSTANCES
+// The raster half of the `splat` hybrid: instance i is glyph list[i] of the records buffer,
+// as the splat pass listed it (as in ellipsoid_box.vert).
+vec3 in_center;
+float in_radius;
+uvec2 in_ratios;
+uvec2 in_rotation;
+vec4 in_color;
+#else
 layout(location = 0) in vec3 in_center;
 layout(location = 1) in float in_radius;
 layout(location = 2) in uvec2 in_ratios;
 layout(location = 3) in uvec2 in_rotation;
 layout(location = 4) in vec4 in_color;
+#endif
 
 layout(location = 0) out vec3 v_local;     // the pixel's ray meets the quad's plane here
 layout(location = 1) flat out vec3 v_eye_local;
@@ -69,6 +78,14 @@ vec4 clipped_box_rect(vec3 c, mat3 R, vec3 half_size, vec3 row0, vec3 row1, vec3
 }
 
 void main() {
+#ifdef LISTED_INSTANCES
+    InstanceRecord record = frame.splat.instances.g[frame.splat.raster.list[gl_InstanceIndex]];
+    in_center = record.center;
+    in_radius = record.radius;
+    in_ratios = uvec2(record.ratios & 0xFFFFu, record.ratios >> 16);
+    in_rotation = uvec2(record.rot_lo, record.rot_hi);
+    in_color = unpackUnorm4x8(record.color);
+#endif
     mat3 R = rotation_matrix(unpack_rotation(in_rotation));
     vec3 radii = unpack_radii(in_radius, in_ratios);
     vec3 half_size = radii * BOX_MARGIN;

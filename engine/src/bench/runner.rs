@@ -422,9 +422,9 @@ fn summarize_cell(cell: &Cell, size: (u32, u32)) -> CellResult {
         }
         // Vertices (3×f32) and indices (u32) of the shared sphere, F = 2V − 4 triangles.
         Method::Poly(n) => n as usize * 12 + (2 * n as usize - 4) * 3 * 4,
-        // Box indices, parameters, indirect command; the raster list (4 B per glyph) and the
+        // Quad indices, parameters, indirect command; the raster list (4 B per glyph) and the
         // visibility buffer (8 B per pixel) on top.
-        Method::Splat(_) => 72 + 160 + 20 + 4 * cell.count + 8 * pixels,
+        Method::Splat(_) => 12 + 160 + 20 + 4 * cell.count + 8 * pixels,
         Method::PolyAuto => crate::render::method::POLY_LEVELS
             .iter()
             .map(|&n| n as usize * 12 + (2 * n as usize - 4) * 3 * 4)

@@ -91,7 +91,7 @@ impl ProxyShader {
 }
 
 /// The two triangles of a quad whose corner `c` is at (c&1, c>>1&1); drawn without culling.
-const QUAD_INDICES: [u16; 6] = [0, 1, 2, 2, 1, 3];
+pub(crate) const QUAD_INDICES: [u16; 6] = [0, 1, 2, 2, 1, 3];
 
 pub struct ProxyPass {
     pipeline: Pipeline,

@@ -8,8 +8,8 @@
 //! 2. A full-screen pass shades each covered pixel once and writes its colour and exact depth.
 //! 3. Glyphs whose rectangle is larger than `max_area` pixels, or that the near plane cuts (the
 //!    eye inside or beside them), were listed by the compute pass instead: they are drawn in
-//!    the same frame as box proxies (one indirect draw), depth-tested against the resolved
-//!    depth. So a zoomed-in view costs what the box proxies cost, never more.
+//!    the same frame as tight quad proxies (one indirect draw), depth-tested against the
+//!    resolved depth. So a zoomed-in view costs what the raster method costs, never much more.
 //!
 //! Device memory beyond the 32-byte records: 8 bytes per pixel (visibility buffer), 4 bytes per
 //! glyph for the raster list (only while the method is prepared), 160 bytes of parameters.
@@ -19,7 +19,7 @@ use std::sync::Arc;
 use ash::vk;
 use gpu_allocator::MemoryLocation;
 
-use super::box_proxy::box_indices;
+use super::box_proxy::QUAD_INDICES;
 use super::instances::{upload_device_local, InstanceBuffer};
 use super::method::{SplatMarch, SplatSettings};
 use super::target::{Attachments, DEPTH_FORMAT};
@@ -79,7 +79,7 @@ pub struct SplatPass {
     splat: Pipeline,
     resolve: Pipeline,
     raster: Pipeline,
-    box_indices: Buffer,
+    quad_indices: Buffer,
     params: Buffer,
     visibility: Buffer,
     raster_list: Buffer,
@@ -151,6 +151,8 @@ impl SplatPass {
         )?;
         defines.push(("SPLAT_PARAMS", "1"));
         defines.push(("LISTED_INSTANCES", "1"));
+        // The listed glyphs are drawn in tight quads (the raster methods' default proxy).
+        defines.push(("QUAD_PROXY", "1"));
         let push = std::mem::size_of::<SplatFrame>() as u32;
         let (fragment_shader, spec) = match settings.march {
             SplatMarch::Analytic => ("ellipsoid_analytic.frag", Vec::new()),
@@ -163,12 +165,12 @@ impl SplatPass {
             ctx,
             &GraphicsPipelineDesc {
                 name: &format!("splat raster half: {label}"),
-                vertex_shader: "ellipsoid_box.vert",
+                vertex_shader: "ellipsoid_quad.vert",
                 fragment_shader,
                 defines: &defines,
                 bindings: &[],
                 attributes: &[],
-                cull: vk::CullModeFlags::BACK,
+                cull: vk::CullModeFlags::NONE,
                 front_face: FRONT_FACE,
                 depth_compare: vk::CompareOp::GREATER,
                 color_formats: attachments.formats(),
@@ -177,10 +179,10 @@ impl SplatPass {
                 specialization: &spec,
             },
         )?;
-        let box_indices = upload_device_local(
+        let quad_indices = upload_device_local(
             ctx,
-            "splat box indices",
-            bytemuck::cast_slice(&box_indices()),
+            "splat quad indices",
+            bytemuck::cast_slice(&QUAD_INDICES),
             vk::BufferUsageFlags::INDEX_BUFFER,
         )?;
         let params = Buffer::new(
@@ -202,7 +204,7 @@ impl SplatPass {
             splat,
             resolve,
             raster,
-            box_indices,
+            quad_indices,
             params,
             visibility: visibility_buffer(ctx, size)?,
             raster_list,
@@ -262,7 +264,7 @@ impl SplatPass {
         fill_buffer(ctx, cmd, &self.visibility, 0);
         let params = self.params(frame, glyphs);
         update_buffer(ctx, cmd, &self.params, bytemuck::bytes_of(&params));
-        let indirect: [u32; 5] = [36, 0, 0, 0, 0];
+        let indirect: [u32; 5] = [QUAD_INDICES.len() as u32, 0, 0, 0, 0];
         update_buffer(ctx, cmd, &self.raster_list, bytemuck::cast_slice(&indirect));
         memory_barrier(
             ctx,
@@ -316,7 +318,7 @@ impl SplatPass {
         draw_indexed_indirect(
             ctx,
             cmd,
-            (&self.box_indices, vk::IndexType::UINT16),
+            (&self.quad_indices, vk::IndexType::UINT16),
             &self.raster_list,
         );
     }
