@@ -197,8 +197,10 @@ pub enum SplatMarch {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct SplatSettings {
     pub march: SplatMarch,
-    /// Glyphs whose bounding rectangle covers more pixels than this are drawn as box proxies
-    /// in the same frame instead (one invocation per glyph would serialise them).
+    /// Glyphs whose bounding rectangle covers more pixels than this are drawn as quad proxies
+    /// in the same frame instead (one invocation per glyph would serialise them). 256 measured
+    /// fastest on lavapipe over 64…4096: as fast as 4096 on the 10,000-glyph grid, and 1.4–2.4×
+    /// faster zoomed in or with the eye inside the grid (README, "The compute visibility path").
     pub max_area_px: u32,
 }
 
@@ -206,7 +208,7 @@ impl Default for SplatSettings {
     fn default() -> Self {
         SplatSettings {
             march: SplatMarch::Analytic,
-            max_area_px: 4096,
+            max_area_px: 256,
         }
     }
 }
