@@ -106,6 +106,16 @@ void main() {
         return;
     }
 
+    // The resolve shades only the tiles some splatted rectangle reaches.
+    {
+        Tiles tiles = p.tiles;
+        uint tiles_per_row = (size_count.x + TILE - 1u) / TILE;
+        uvec2 t0 = uvec2(first) / TILE, t1 = uvec2(last) / TILE;
+        for (uint ty = t0.y; ty <= t1.y; ++ty) {
+            for (uint tx = t0.x; tx <= t1.x; ++tx) tiles.t[ty * tiles_per_row + tx] = 1u;
+        }
+    }
+
     GlyphRays rays = glyph_rays(g, eye);
     Visibility vis = p.vis;
     uint width = size_count.x;

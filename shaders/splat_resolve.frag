@@ -14,6 +14,7 @@ layout(push_constant) uniform Frame {
     uvec2 size;
     Visibility vis;
     Instances instances;
+    Tiles tiles;     // read by the vertex shader
 } frame;
 
 #include "common/shading.glsl"

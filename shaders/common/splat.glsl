@@ -33,6 +33,12 @@ layout(buffer_reference, std430, buffer_reference_align = 4) buffer RasterList {
     uint first_instance;
     uint list[];
 };
+// One flag per 16×16-pixel tile: 1 where some splatted glyph's rectangle reaches it (the
+// resolve draws only those tiles).
+layout(buffer_reference, std430, buffer_reference_align = 4) buffer Tiles {
+    uint t[];
+};
+const uint TILE = 16u;
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer SplatParams {
     mat4 view_proj;
     vec4 eye_near;     // xyz eye (relative to the scene origin), w near plane
@@ -42,6 +48,7 @@ layout(buffer_reference, std430, buffer_reference_align = 16) buffer SplatParams
     Instances instances;
     Visibility vis;
     RasterList raster;
+    Tiles tiles;
 };
 
 struct Glyph {

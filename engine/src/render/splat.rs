@@ -27,8 +27,8 @@ use super::FRONT_FACE;
 use crate::error::{Error, Result};
 use crate::scene::FrameConstants;
 use crate::vk::command::{
-    bind_compute, bind_pipeline, dispatch, draw_indexed_indirect, draw_vertices, fill_buffer,
-    memory_barrier, update_buffer,
+    bind_compute, bind_pipeline, dispatch, draw_indexed_indirect, draw_vertices_instanced,
+    fill_buffer, memory_barrier, update_buffer,
 };
 use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline};
 use crate::vk::{Buffer, Context};
@@ -47,7 +47,8 @@ pub struct SplatParams {
     pub instances: u64,
     pub visibility: u64,
     pub raster: u64,
-    pub _pad: u64,
+    /// One u32 flag per 16×16-pixel tile that a splatted rectangle reaches.
+    pub tiles: u64,
 }
 
 /// What the resolve pass pushes (`shaders/splat_resolve.frag`): all it reads per frame, so
@@ -61,6 +62,7 @@ struct ResolveFrame {
     size: [u32; 2],
     visibility: u64,
     instances: u64,
+    tiles: u64,
 }
 
 /// What the raster half pushes: the usual frame constants, then the address of the
@@ -82,6 +84,7 @@ pub struct SplatPass {
     quad_indices: Buffer,
     params: Buffer,
     visibility: Buffer,
+    tiles: Buffer,
     raster_list: Buffer,
     size: (u32, u32),
 }
@@ -90,6 +93,23 @@ fn storage_usage() -> vk::BufferUsageFlags {
     vk::BufferUsageFlags::STORAGE_BUFFER
         | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS
         | vk::BufferUsageFlags::TRANSFER_DST
+}
+
+/// Pixels per side of a resolve tile (`TILE` in the shaders).
+const TILE: u32 = 16;
+
+fn tile_count(size: (u32, u32)) -> u32 {
+    size.0.div_ceil(TILE) * size.1.div_ceil(TILE)
+}
+
+fn tile_buffer(ctx: &Arc<Context>, size: (u32, u32)) -> Result<Buffer> {
+    Buffer::new(
+        ctx,
+        "splat tile flags",
+        tile_count(size) as u64 * 4,
+        storage_usage(),
+        MemoryLocation::GpuOnly,
+    )
 }
 
 fn visibility_buffer(ctx: &Arc<Context>, size: (u32, u32)) -> Result<Buffer> {
@@ -207,6 +227,7 @@ impl SplatPass {
             quad_indices,
             params,
             visibility: visibility_buffer(ctx, size)?,
+            tiles: tile_buffer(ctx, size)?,
             raster_list,
             size,
         })
@@ -216,6 +237,7 @@ impl SplatPass {
     pub fn resize(&mut self, ctx: &Arc<Context>, size: (u32, u32)) -> Result<()> {
         if size != self.size {
             self.visibility = visibility_buffer(ctx, size)?;
+            self.tiles = tile_buffer(ctx, size)?;
             self.size = size;
         }
         Ok(())
@@ -223,7 +245,10 @@ impl SplatPass {
 
     /// Device bytes this method adds to the records: per pixel and shared.
     pub fn extra_bytes(&self) -> (u64, u64) {
-        (8, self.raster_list.size + self.params.size)
+        (
+            8,
+            self.raster_list.size + self.params.size + self.tiles.size,
+        )
     }
 
     fn params(&self, frame: &FrameConstants, glyphs: &InstanceBuffer) -> SplatParams {
@@ -237,7 +262,7 @@ impl SplatPass {
             instances: glyphs.buffer.device_address(),
             visibility: self.visibility.device_address(),
             raster: self.raster_list.device_address(),
-            _pad: 0,
+            tiles: self.tiles.device_address(),
         }
     }
 
@@ -262,6 +287,7 @@ impl SplatPass {
             (S::ALL_TRANSFER, A::TRANSFER_WRITE),
         );
         fill_buffer(ctx, cmd, &self.visibility, 0);
+        fill_buffer(ctx, cmd, &self.tiles, 0);
         let params = self.params(frame, glyphs);
         update_buffer(ctx, cmd, &self.params, bytemuck::bytes_of(&params));
         let indirect: [u32; 5] = [QUAD_INDICES.len() as u32, 0, 0, 0, 0];
@@ -307,9 +333,10 @@ impl SplatPass {
             size: [self.size.0, self.size.1],
             visibility: self.visibility.device_address(),
             instances: glyphs.buffer.device_address(),
+            tiles: self.tiles.device_address(),
         };
         bind_pipeline(ctx, cmd, &self.resolve, &resolve);
-        draw_vertices(ctx, cmd, 3);
+        draw_vertices_instanced(ctx, cmd, 6, tile_count(self.size));
         let push = SplatFrame {
             frame: *frame,
             params: self.params.device_address(),

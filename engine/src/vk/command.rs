@@ -363,8 +363,14 @@ pub fn draw_indexed_indirect_instanced(
     }
 }
 
-/// A non-indexed draw without vertex buffers (a full-screen triangle: `vertices` = 3).
-pub fn draw_vertices(ctx: &Context, cmd: vk::CommandBuffer, vertices: u32) {
+/// A non-indexed, instanced draw without vertex buffers (the vertex shader makes its positions
+/// from the vertex and instance indices).
+pub fn draw_vertices_instanced(
+    ctx: &Context,
+    cmd: vk::CommandBuffer,
+    vertices: u32,
+    instances: u32,
+) {
     // SAFETY: inside a dynamic-rendering pass with a bound pipeline without vertex input.
-    unsafe { ctx.device.cmd_draw(cmd, vertices, 1, 0, 0) };
+    unsafe { ctx.device.cmd_draw(cmd, vertices, instances, 0, 0) };
 }
