@@ -234,15 +234,12 @@ pub fn bind_pipeline<T: bytemuck::Pod>(
     }
 }
 
-/// Instanced, indexed draws of `instances` ranges (first, count): `vertex_buffers` bound from
-/// binding 0 on.
-pub fn draw_indexed_instanced(
+/// Binds `vertex_buffers` from binding 0 on and the index buffer, for the indexed draws below.
+fn bind_vertices_and_indices(
     ctx: &Context,
     cmd: vk::CommandBuffer,
     vertex_buffers: &[&super::Buffer],
     indices: (&super::Buffer, vk::IndexType),
-    index_count: u32,
-    instances: &[(u32, u32)],
 ) {
     // At most two vertex buffers (mesh vertices + instances): no allocation per draw.
     debug_assert!(
@@ -255,16 +252,33 @@ pub fn draw_indexed_instanced(
         *raw = b.raw;
     }
     let (raws, offsets) = (&raws[..n], &[0u64; 2][..n]);
-    // SAFETY: inside a dynamic-rendering pass with a bound pipeline whose vertex input matches;
-    // the buffers are live and owned by the caller until the frame has finished.
+    // SAFETY: cmd is recording; the buffers are live and owned by the caller until the frame
+    // has finished (vertex and index usage: the engine creates them so).
     unsafe {
         ctx.device.cmd_bind_vertex_buffers(cmd, 0, raws, offsets);
         ctx.device
             .cmd_bind_index_buffer(cmd, indices.0.raw, 0, indices.1);
-        for &(first, count) in instances {
+    }
+}
+
+/// Instanced, indexed draws of `instances` ranges (first, count): `vertex_buffers` bound from
+/// binding 0 on.
+pub fn draw_indexed_instanced(
+    ctx: &Context,
+    cmd: vk::CommandBuffer,
+    vertex_buffers: &[&super::Buffer],
+    indices: (&super::Buffer, vk::IndexType),
+    index_count: u32,
+    instances: &[(u32, u32)],
+) {
+    bind_vertices_and_indices(ctx, cmd, vertex_buffers, indices);
+    for &(first, count) in instances {
+        // SAFETY: inside a dynamic-rendering pass with a bound pipeline whose vertex input
+        // matches the buffers just bound.
+        unsafe {
             ctx.device
-                .cmd_draw_indexed(cmd, index_count, count, 0, 0, first);
-        }
+                .cmd_draw_indexed(cmd, index_count, count, 0, 0, first)
+        };
     }
 }
 
@@ -344,23 +358,14 @@ pub fn draw_indexed_indirect_instanced(
     indices: (&super::Buffer, vk::IndexType),
     args: (&super::Buffer, u64),
 ) {
-    debug_assert!(vertex_buffers.len() <= 2);
-    let mut raws = [vk::Buffer::null(); 2];
-    let n = vertex_buffers.len().min(raws.len());
-    for (raw, b) in raws.iter_mut().zip(vertex_buffers) {
-        *raw = b.raw;
-    }
-    let (raws, offsets) = (&raws[..n], &[0u64; 2][..n]);
+    bind_vertices_and_indices(ctx, cmd, vertex_buffers, indices);
     // SAFETY: inside a dynamic-rendering pass with a bound pipeline whose vertex input matches;
-    // the buffers are live, the argument buffer has INDIRECT_BUFFER usage and 20 bytes at
-    // `offset`, and its instance range lies within the instance buffer (the cull pass sizes it).
+    // the argument buffer has INDIRECT_BUFFER usage and 20 bytes at `offset`, and its instance
+    // range lies within the instance buffer (the cull pass sizes it).
     unsafe {
-        ctx.device.cmd_bind_vertex_buffers(cmd, 0, raws, offsets);
         ctx.device
-            .cmd_bind_index_buffer(cmd, indices.0.raw, 0, indices.1);
-        ctx.device
-            .cmd_draw_indexed_indirect(cmd, args.0.raw, args.1, 1, 20);
-    }
+            .cmd_draw_indexed_indirect(cmd, args.0.raw, args.1, 1, 20)
+    };
 }
 
 /// A non-indexed, instanced draw without vertex buffers (the vertex shader makes its positions
