@@ -84,8 +84,6 @@ fn write_csv(path: &Path, summary: &BenchSummary, frames: &[FrameSample]) -> Res
 
 /// The paper's Table 1: rows = glyph counts, columns = methods, mean FPS with GPU ms p50/p95.
 pub fn markdown_table(summary: &BenchSummary) -> String {
-    let methods = ordered_methods(summary);
-    let counts: BTreeSet<usize> = summary.cells.iter().map(|c| c.count).collect();
     let mut s = format!(
         "Mean FPS (GPU ms p50 / p95) — {} ({}, {}), {}×{}, {} s per cell\n\n",
         summary.device.name,
@@ -95,7 +93,38 @@ pub fn markdown_table(summary: &BenchSummary) -> String {
         summary.size[1],
         summary.seconds_per_cell
     );
-    s.push_str("| glyphs |");
+    s.push_str(&grid(summary, |c| match &c.gpu_ms {
+        Some(g) => format!("{:.1} ({:.1} / {:.1})", c.fps, g.p50, g.p95),
+        None => format!("{:.1}", c.fps),
+    }));
+    // Where the time goes: shaded fragment invocations (lavapipe counts 4×4 stamps × 16) per
+    // frame against the pixels the glyphs cover, and the vertex invocations.
+    if summary
+        .cells
+        .iter()
+        .any(|c| c.fragments_per_frame.is_some() || c.covered_px.is_some())
+    {
+        s.push_str(
+            "\nPer frame: fragment invocations / covered pixels (first view) / vertex invocations\n\n",
+        );
+        let num = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{v:.0}"));
+        s.push_str(&grid(summary, |c| {
+            format!(
+                "{} / {} / {}",
+                num(c.fragments_per_frame),
+                num(c.covered_px.map(|p| p as f64)),
+                num(c.vertices_per_frame)
+            )
+        }));
+    }
+    s
+}
+
+/// A Markdown table, rows glyph counts, columns methods (in run order), `cell` in each.
+fn grid(summary: &BenchSummary, cell: impl Fn(&super::runner::CellResult) -> String) -> String {
+    let methods = ordered_methods(summary);
+    let counts: BTreeSet<usize> = summary.cells.iter().map(|c| c.count).collect();
+    let mut s = String::from("| glyphs |");
     for m in &methods {
         s.push_str(&format!(" {m} |"));
     }
@@ -112,56 +141,11 @@ pub fn markdown_table(summary: &BenchSummary) -> String {
                 .iter()
                 .find(|c| c.count == n && &c.method == m)
             {
-                Some(c) => match &c.gpu_ms {
-                    Some(g) => {
-                        s.push_str(&format!(" {:.1} ({:.1} / {:.1}) |", c.fps, g.p50, g.p95))
-                    }
-                    None => s.push_str(&format!(" {:.1} |", c.fps)),
-                },
+                Some(c) => s.push_str(&format!(" {} |", cell(c))),
                 None => s.push_str(" – |"),
             }
         }
         s.push('\n');
-    }
-    // Where the time goes: shaded fragment invocations (lavapipe counts 4×4 stamps × 16) per
-    // frame against the pixels the glyphs cover, and the vertex invocations.
-    if summary
-        .cells
-        .iter()
-        .any(|c| c.fragments_per_frame.is_some() || c.covered_px.is_some())
-    {
-        s.push_str(
-            "\nPer frame: fragment invocations / covered pixels (first view) / vertex invocations\n\n| glyphs |",
-        );
-        for m in &methods {
-            s.push_str(&format!(" {m} |"));
-        }
-        s.push_str("\n|---:|");
-        for _ in &methods {
-            s.push_str("---:|");
-        }
-        s.push('\n');
-        let counts: BTreeSet<usize> = summary.cells.iter().map(|c| c.count).collect();
-        let num = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{v:.0}"));
-        for n in counts {
-            s.push_str(&format!("| {n} |"));
-            for m in &methods {
-                match summary
-                    .cells
-                    .iter()
-                    .find(|c| c.count == n && &c.method == m)
-                {
-                    Some(c) => s.push_str(&format!(
-                        " {} / {} / {} |",
-                        num(c.fragments_per_frame),
-                        num(c.covered_px.map(|p| p as f64)),
-                        num(c.vertices_per_frame)
-                    )),
-                    None => s.push_str(" – |"),
-                }
-            }
-            s.push('\n');
-        }
     }
     s
 }

@@ -227,9 +227,7 @@ impl ProxyPass {
             ranges,
         );
     }
-}
 
-impl ProxyPass {
     /// Indices per proxy (the indirect draws' index count).
     pub fn index_count(&self) -> u32 {
         self.index_count
