@@ -159,7 +159,7 @@ fn check(
                 .filter_map(|c| cone_hit(c.center, c.axes, c.theta, c.s, pin.eye, d, t_min))
                 .fold(f64::INFINITY, f64::min);
             let ell_t = scene
-                .ellipsoids
+                .ellipsoid_vec()
                 .iter()
                 .filter_map(|e| intersect(e, pin.eye, d, t_min))
                 .fold(f64::INFINITY, f64::min);

@@ -247,9 +247,11 @@ fn instructions_repeat_and_gate_exactly() {
     for m in ["boxes", "sdf"] {
         let (a, b) = (ipf(&first, m), ipf(&second, m));
         assert!(a > 0.0);
-        // Repeatable within the gate's own 1 % tolerance: the count is a property of the
-        // build, not of the moment. (Measured here: 6e-4 and 3e-3 apart on these tiny frames;
-        // the threads' interleaving under Valgrind moves a few thousand instructions.)
+        // Repeatable within `compare`'s default 1 % tolerance: the count is a property of the
+        // build, not of the moment. Counted runs keep one frame in flight, so the threads'
+        // interleaving under Valgrind no longer moves Mesa's lock slow paths in and out of the
+        // count (with two frames in flight and a second counted bench beside it, these tiny
+        // frames were 0.7 % apart here and 1.2 % on a CI machine; with one, 0.2 %).
         assert!(
             (a - b).abs() <= 1e-2 * a,
             "{m}: {a} vs {b} instructions per frame"

@@ -325,8 +325,8 @@ fn fury_roi_and_slice_counts_match_an_independent_computation() {
 
         // Glyph by glyph: centre through the affine, e1 along evecs[..., :, 0], the largest
         // semi-axis half a voxel, colour |e1|·FA.
-        assert_eq!(scene.ellipsoids.len(), want.glyphs.len());
-        for (g, (ijk, c, e1, radii, f)) in scene.ellipsoids.iter().zip(&want.glyphs) {
+        assert_eq!(scene.ellipsoid_vec().len(), want.glyphs.len());
+        for (g, (ijk, c, e1, radii, f)) in scene.ellipsoid_vec().iter().zip(&want.glyphs) {
             assert!(
                 (g.center - *c).length() < 1e-12,
                 "{ijk:?}: {:?} vs {c:?}",
@@ -637,8 +637,8 @@ fn six_component_orders_round_trip_to_the_same_glyphs() {
     .unwrap();
     let compare = |scene: &Scene, tol: f64, label: &str| -> f64 {
         assert_eq!(
-            scene.ellipsoids.len(),
-            reference.ellipsoids.len(),
+            scene.ellipsoid_vec().len(),
+            reference.ellipsoid_vec().len(),
             "{label}"
         );
         let s = scene.field_stats();
@@ -649,7 +649,11 @@ fn six_component_orders_round_trip_to_the_same_glyphs() {
             "{label}"
         );
         let mut worst: f64 = 0.0;
-        for (a, b) in scene.ellipsoids.iter().zip(&reference.ellipsoids) {
+        for (a, b) in scene
+            .ellipsoid_vec()
+            .iter()
+            .zip(reference.ellipsoid_vec().iter())
+        {
             assert!((a.center - b.center).length() < 1e-9, "{label}");
             let d = max_abs(shape_matrix(a) - shape_matrix(b)) / b.radii.max_element().powi(2);
             worst = worst.max(d);
@@ -674,7 +678,7 @@ fn six_component_orders_round_trip_to_the_same_glyphs() {
         let worst = compare(&scene, tol, name);
         eprintln!(
             "{name}: {} glyphs, worst shape difference {worst:.2e} of r1²",
-            scene.ellipsoids.len()
+            scene.ellipsoid_vec().len()
         );
     }
     // A .hdr/.img pair.
@@ -704,11 +708,11 @@ fn six_component_orders_round_trip_to_the_same_glyphs() {
         "type": "tensor_field", "tensor": p(&path), "order": "mrtrix"
     }))
     .unwrap();
-    let differs = wrong.ellipsoids.len() != reference.ellipsoids.len()
+    let differs = wrong.ellipsoid_vec().len() != reference.ellipsoid_vec().len()
         || wrong
-            .ellipsoids
+            .ellipsoid_vec()
             .iter()
-            .zip(&reference.ellipsoids)
+            .zip(reference.ellipsoid_vec().iter())
             .any(|(a, b)| max_abs(shape_matrix(a) - shape_matrix(b)) > 1e-3 * b.radii.x.powi(2));
     assert!(
         differs,
@@ -819,14 +823,14 @@ fn affine_rotation_and_flip_turn_the_glyphs() {
             "type": "tensor_field", "tensor": p(&dir.join(file)), "order": "dipy", "frame": frame
         }))
         .unwrap();
-        assert_eq!(scene.ellipsoids.len(), 2);
+        assert_eq!(scene.ellipsoid_vec().len(), 2);
         let centres: Vec<DVec3> = (0..2)
             .map(|i| {
                 let a = |r: usize| aff[r][0] * i as f64 + aff[r][3];
                 DVec3::new(a(0), a(1), a(2))
             })
             .collect();
-        for (g, c) in scene.ellipsoids.iter().zip(&centres) {
+        for (g, c) in scene.ellipsoid_vec().iter().zip(&centres) {
             assert!(
                 (g.center - *c).length() < 1e-6,
                 "{file}: {:?} vs {c:?}",
@@ -942,11 +946,11 @@ fn policies_are_explicit_and_counted() {
         (st.drawn, st.adjusted.negative, st.adjusted.isotropic),
         (4, 1, 1)
     );
-    let neg = &s.ellipsoids[1];
+    let neg = &s.ellipsoid_vec()[1];
     assert_eq!(neg.color, glam::Vec3::new(1.0, 0.0, 1.0));
     // |λ| = (1, 0.5, 0.2)e-3: largest semi-axis 0.5 (half a 1-unit voxel), e1 = x.
     assert!((neg.radii - DVec3::new(0.5, 0.25, 0.1)).abs().max_element() < 1e-12);
-    let sphere = &s.ellipsoids[2];
+    let sphere = &s.ellipsoid_vec()[2];
     assert_eq!(sphere.radii, DVec3::splat(0.5));
     // Skip: counted, not drawn.
     let st = load(serde_json::json!({"negative": "skip"})).field_stats();
@@ -955,7 +959,7 @@ fn policies_are_explicit_and_counted() {
     let s = load(serde_json::json!({"negative": "clamp"}));
     let st = s.field_stats();
     assert_eq!((st.adjusted.negative, st.adjusted.radius_floor), (1, 1));
-    let g = &s.ellipsoids[1];
+    let g = &s.ellipsoid_vec()[1];
     assert!(g.radii.min_element() > 0.0 && g.radii.min_element() < 1e-9 * g.radii.x);
     assert!(
         g.axes[2].dot(DVec3::Y).abs() > 0.999999,
@@ -963,30 +967,30 @@ fn policies_are_explicit_and_counted() {
     );
     // Abs: the mirrored shape in the direction colour.
     let s = load(serde_json::json!({"negative": "abs"}));
-    assert_ne!(s.ellipsoids[1].color, glam::Vec3::new(1.0, 0.0, 1.0));
+    assert_ne!(s.ellipsoid_vec()[1].color, glam::Vec3::new(1.0, 0.0, 1.0));
     assert!(
-        (s.ellipsoids[1].radii - DVec3::new(0.5, 0.25, 0.1))
+        (s.ellipsoid_vec()[1].radii - DVec3::new(0.5, 0.25, 0.1))
             .abs()
             .max_element()
             < 1e-12
     );
     // Neutral spheres, fa_threshold, isotropic off, min_ratio, absolute size.
     let s = load(serde_json::json!({"isotropic_color": [0.5, 0.5, 0.5]}));
-    assert_eq!(s.ellipsoids[2].color, glam::Vec3::splat(0.5));
+    assert_eq!(s.ellipsoid_vec()[2].color, glam::Vec3::splat(0.5));
     let st = load(serde_json::json!({"fa_threshold": 0.2})).field_stats();
     assert_eq!((st.skipped.fa_threshold, st.drawn), (2, 2));
     let st = load(serde_json::json!({"isotropic_fa": 0.0})).field_stats();
     assert_eq!(st.adjusted.isotropic, 0);
     let s = load(serde_json::json!({"min_ratio": 0.5}));
     assert!(
-        (s.ellipsoids[0].radii - DVec3::new(0.5, 0.25, 0.25))
+        (s.ellipsoid_vec()[0].radii - DVec3::new(0.5, 0.25, 0.25))
             .abs()
             .max_element()
             < 1e-12
     );
     let s = load(serde_json::json!({"scale": {"normalize": "absolute", "factor": 1000}}));
     assert!(
-        (s.ellipsoids[0].radii - DVec3::new(1.7, 0.3, 0.2))
+        (s.ellipsoid_vec()[0].radii - DVec3::new(1.7, 0.3, 0.2))
             .abs()
             .max_element()
             < 1e-12
@@ -1044,7 +1048,7 @@ fn bad_inputs_are_clear_errors_naming_the_file() {
     write_nii(&evals, &good, &h, false);
     write_nii(&evecs, &vecs, &h, false);
     let ok = serde_json::json!({"type": "tensor_field", "evals": p(&evals), "evecs": p(&evecs)});
-    assert_eq!(scene_of(ok).unwrap().ellipsoids.len(), 2);
+    assert_eq!(scene_of(ok).unwrap().ellipsoid_vec().len(), 2);
     let entry = |evals: &Path| serde_json::json!({"type": "tensor_field", "evals": p(evals), "evecs": p(&evecs)});
     let bytes = std::fs::read(&evals).unwrap();
 

@@ -102,7 +102,7 @@ fn check_method(name: &str, json: &str, method: Method) -> Report {
         up: camera.up,
         fov_y_deg: camera.fov_y_deg,
     };
-    let exact = raycast(&pin, &scene.ellipsoids, W, H, img.near);
+    let exact = raycast(&pin, &scene.ellipsoid_vec(), W, H, img.near);
     let want: Vec<bool> = exact.iter().map(|h| h.is_some()).collect();
     let got = coverage(&img, scene.background);
     let diff = compare_masks(&got, &want, W, H);
@@ -128,7 +128,7 @@ fn check_method(name: &str, json: &str, method: Method) -> Report {
     assert_eq!(diff.interior_mismatches, 0, "{name}: {diff:?}");
 
     // Depth at the centre of each visible glyph, within 1e-3 of its size.
-    for (g, e) in scene.ellipsoids.iter().enumerate() {
+    for (g, e) in scene.ellipsoid_vec().iter().enumerate() {
         let Some((i, j)) = pin.project(e.center, W, H) else {
             continue;
         };
@@ -159,7 +159,7 @@ fn check_method(name: &str, json: &str, method: Method) -> Report {
         for i in 1..W - 1 {
             let k = (j * W + i) as usize;
             let Some(hit) = exact[k] else { continue };
-            let size = scene.ellipsoids[hit.glyph].radii.max_element();
+            let size = scene.ellipsoid_vec()[hit.glyph].radii.max_element();
             let interior = [(-1i32, 0i32), (1, 0), (0, -1), (0, 1)]
                 .iter()
                 .all(|(di, dj)| {

@@ -438,7 +438,7 @@ fn roi_cases() -> Vec<Case> {
             name,
             cones: Vec::new(),
             camera: scene.camera_or_default(),
-            glyphs: scene.ellipsoids,
+            glyphs: scene.ellipsoid_vec().into_owned(),
             tol: STRICT,
         });
     }
@@ -487,9 +487,9 @@ fn stability_at_the_extremes() {
     for case in &cases {
         let mut scene = Scene::from_json(r#"{"glyphs": []}"#).unwrap();
         scene.camera = Some(case.camera);
-        scene.ellipsoids = case.glyphs.clone();
+        scene.listed = case.glyphs.clone();
         scene.cones = case.cones.clone();
-        for e in &scene.ellipsoids {
+        for e in &scene.listed {
             e.validate(case.name).unwrap();
         }
         let mut renderer =

@@ -156,7 +156,7 @@ fn superquadrics_match_the_cpu_reference() {
             for i in 0..W {
                 let d = pin.ray(i, j, W, H);
                 let t = scene
-                    .ellipsoids
+                    .ellipsoid_vec()
                     .iter()
                     .filter_map(|e| hit(e, pin.eye, d))
                     .fold(f64::INFINITY, f64::min);

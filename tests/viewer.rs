@@ -220,6 +220,36 @@ fn window_frames_match_the_headless_render() {
     }
 }
 
+/// 100 cycles of resize / unannounced resize / minimise / resize, with validation on: every
+/// swapchain recreation (400 of them) and zero-size pause is clean, nothing leaks (the layer
+/// reports objects left alive at device destruction), and the run ends normally.
+#[test]
+fn hundred_resize_cycles_run_clean() {
+    let x = Xvfb::start();
+    let dir = out_dir("resize100");
+    let scene = grid_scene(&dir);
+    let mut cmd = x.command();
+    cmd.arg("view")
+        .arg(&scene)
+        .args(["--size", "160x120", "--frames", "8", "--script-resizes=100"])
+        .arg("--validation");
+    let stderr = assert_clean_run(&run(cmd));
+    let count = |needle: &str| stderr.lines().filter(|l| l.starts_with(needle)).count();
+    assert_eq!(count("script: minimise"), 100, "{stderr}");
+    assert_eq!(count("script: resize to 640x480"), 100, "{stderr}");
+    assert_eq!(count("script: resize to 800x600"), 100, "{stderr}");
+    assert_eq!(
+        count("script: resize to 300x200 without telling the swapchain"),
+        100,
+        "{stderr}"
+    );
+    assert!(
+        !stderr.contains("going on"),
+        "a scripted size was never reached: {stderr}"
+    );
+    assert!(count("swapchain: 800x600") >= 100, "{stderr}");
+}
+
 #[test]
 fn scripted_resizes_run_clean() {
     let x = Xvfb::start();

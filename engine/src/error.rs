@@ -54,8 +54,27 @@ pub enum Error {
     #[error("{path}: {message}")]
     Input { path: PathBuf, message: String },
 
+    /// A malformed or out-of-range argument, option or setting (exit status 2).
     #[error("{0}")]
     Usage(String),
+
+    /// A file that was read but whose contents cannot be used for what was asked (a baseline
+    /// that cannot gate anything, results that are not comparable; exit status 1).
+    #[error("{0}")]
+    Invalid(String),
+
+    /// What the environment could not do: no window system, a window that failed, a helper
+    /// program missing or failing (exit status 1).
+    #[error("{0}")]
+    Environment(String),
+
+    /// A broken internal invariant: a bug in glyphmarch, worth a report (exit status 1).
+    #[error("internal error: {0}")]
+    Internal(String),
+
+    /// The Khronos validation layer reported errors in a run that counts them (exit status 1).
+    #[error("the validation layer reported {0} error(s)")]
+    Validation(u32),
 
     /// The perf gate found a regression (the CLI exits with status 3).
     #[error("performance regression: {0}")]
@@ -81,6 +100,17 @@ impl Error {
             },
             vk::Result::ERROR_DEVICE_LOST => Error::DeviceLost { call },
             result => Error::Vulkan { call, result },
+        }
+    }
+
+    /// The process exit status for this error, the one rule for the CLI: 2 for a malformed
+    /// or out-of-range argument, 3 for a performance regression, 1 for everything else (bad
+    /// files, devices, the environment, internal errors).
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Error::Usage(_) => 2,
+            Error::Regression(_) => 3,
+            _ => 1,
         }
     }
 

@@ -8,6 +8,7 @@
 pub mod accuracy;
 pub mod bench;
 pub mod error;
+pub mod files;
 pub mod fit;
 pub mod mesh;
 pub mod present;

@@ -367,9 +367,11 @@ enum Command {
         /// Start with the auto-rotation on.
         #[arg(long)]
         rotate: bool,
-        /// Test aid: resize the window through a fixed sequence (incl. zero size) while running.
-        #[arg(long, hide = true)]
-        script_resizes: bool,
+        /// Test aid: resize the window through a fixed sequence (incl. zero size) while running,
+        /// N times over (`--script-resizes` alone: once).
+        #[arg(long, hide = true, num_args = 0..=1, default_missing_value = "1", default_value = "0",
+              value_parser = clap::value_parser!(u32).range(0..=10_000))]
+        script_resizes: u32,
         /// Test aid: press these keys (comma-separated, e.g. 2,4,c,s), a few frames apart.
         #[arg(long, hide = true)]
         script_keys: Option<String>,
@@ -393,7 +395,7 @@ enum Command {
         #[arg(long, default_value = "auto")]
         truth: String,
         /// Frames timed per method for gpu_ms_p50.
-        #[arg(long, default_value_t = 20)]
+        #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..=100_000))]
         timing_frames: u32,
         #[command(flatten)]
         device: DeviceArgs,
@@ -491,9 +493,7 @@ fn open(device: &DeviceArgs) -> Result<Arc<Context>, Error> {
 fn check_validation(ctx: &Context) -> Result<(), Error> {
     let errors = ctx.validation().errors();
     if errors > 0 {
-        return Err(Error::Usage(format!(
-            "the validation layer reported {errors} error(s)"
-        )));
+        return Err(Error::Validation(errors));
     }
     Ok(())
 }
@@ -728,6 +728,11 @@ fn bench_command(a: &BenchArgs) -> Result<(), Error> {
         cull: if a.no_cull { Culling::None } else { a.cull },
         ..Default::default()
     };
+    // Every number in range before a device is opened or anything allocated.
+    config.validate()?;
+    if a.repeats == 0 {
+        return Err(Error::Usage("--repeats must be at least 1".into()));
+    }
     let options = bench::compare::GateOptions {
         tolerance: bench::compare::parse_tolerance(&a.tolerance)?,
         instructions_tolerance: bench::compare::parse_tolerance(&a.instructions_tolerance)?,
@@ -744,7 +749,8 @@ fn bench_command(a: &BenchArgs) -> Result<(), Error> {
         .as_deref()
         .map(bench::compare::load_baseline)
         .transpose()?;
-    let this = std::env::current_exe().map_err(|e| Error::Usage(format!("current_exe: {e}")))?;
+    let this =
+        std::env::current_exe().map_err(|e| Error::Environment(format!("current_exe: {e}")))?;
 
     if let (Some(other), Some(args)) = (&a.ab, &child_args) {
         // A/B: both builds run as children, interleaved; this process only orchestrates.
@@ -849,10 +855,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");
-            match e {
-                Error::Regression(_) => ExitCode::from(3),
-                _ => ExitCode::FAILURE,
-            }
+            ExitCode::from(e.exit_code())
         }
     }
 }

@@ -67,7 +67,8 @@ pub struct ViewOptions {
     pub screenshot: Option<PathBuf>,
     pub rotate: bool,
     pub cull: glyphmarch::render::Culling,
-    pub script_resizes: bool,
+    /// How many times to run the scripted resize sequence (0: never).
+    pub script_resizes: u32,
     /// Key names applied one per few frames (`1`–`5`, `c`, `r`, `s`, `esc`), comma-separated.
     pub script_keys: Option<String>,
     pub device: Option<String>,
@@ -78,7 +79,7 @@ pub struct ViewOptions {
 pub fn run(options: ViewOptions) -> Result<(), Error> {
     let display = std::env::var("DISPLAY").unwrap_or_default();
     if display.is_empty() {
-        return Err(Error::Usage(NO_DISPLAY.into()));
+        return Err(Error::Environment(NO_DISPLAY.into()));
     }
     let script_keys = match &options.script_keys {
         Some(list) => list
@@ -94,12 +95,12 @@ pub fn run(options: ViewOptions) -> Result<(), Error> {
         None => Vec::new(),
     };
     let event_loop = EventLoop::new()
-        .map_err(|e| Error::Usage(format!("{NO_DISPLAY} (DISPLAY={display}: {e})")))?;
+        .map_err(|e| Error::Environment(format!("{NO_DISPLAY} (DISPLAY={display}: {e})")))?;
     event_loop.set_control_flow(ControlFlow::Poll);
     let mut app = Viewer::new(options, script_keys);
     event_loop
         .run_app(&mut app)
-        .map_err(|e| Error::Usage(format!("the window event loop failed: {e}")))?;
+        .map_err(|e| Error::Environment(format!("the window event loop failed: {e}")))?;
     app.finish()
 }
 
@@ -207,6 +208,8 @@ impl OrbitCamera {
 
 /// The scripted resize sequence as it advances.
 struct ResizeScript {
+    /// Steps in all: the sequence, repeated.
+    steps: usize,
     step: usize,
     started: Option<Instant>,
     reached: bool,
@@ -270,7 +273,8 @@ impl Viewer {
             script_minimised: false,
             script_frozen: None,
             occluded: false,
-            resize_script: options.script_resizes.then_some(ResizeScript {
+            resize_script: (options.script_resizes > 0).then_some(ResizeScript {
+                steps: RESIZE_SCRIPT.len() * options.script_resizes as usize,
                 step: 0,
                 started: None,
                 reached: false,
@@ -306,7 +310,7 @@ impl Viewer {
         let window = Arc::new(
             event_loop
                 .create_window(attributes)
-                .map_err(|e| Error::Usage(format!("could not open a window: {e}")))?,
+                .map_err(|e| Error::Environment(format!("could not open a window: {e}")))?,
         );
         let ctx = Context::new(&ContextOptions {
             device: self.options.device.clone(),
@@ -399,9 +403,10 @@ impl Viewer {
         let (Some(script), Some(run)) = (&mut self.resize_script, &self.running) else {
             return;
         };
-        let Some(&step) = RESIZE_SCRIPT.get(script.step) else {
+        if script.step >= script.steps {
             return;
-        };
+        }
+        let step = RESIZE_SCRIPT[script.step % RESIZE_SCRIPT.len()];
         if script.step == 0
             && script.started.is_none()
             && self.presented < SCRIPT_HOLD_FRAMES as u64
@@ -470,7 +475,7 @@ impl Viewer {
         let resizes = self
             .resize_script
             .as_ref()
-            .is_none_or(|s| s.step >= RESIZE_SCRIPT.len());
+            .is_none_or(|s| s.step >= s.steps);
         resizes && self.next_key >= self.script_keys.len()
     }
 
@@ -604,7 +609,7 @@ impl Viewer {
             return Err(self
                 .error
                 .take()
-                .unwrap_or_else(|| Error::Usage("the window was never opened".into())));
+                .unwrap_or_else(|| Error::Internal("the window was never opened".into())));
         };
         let last = run.presenter.finish();
         if let Ok(frames) = &last {
@@ -641,9 +646,7 @@ impl Viewer {
         last?;
         let errors = ctx.validation().errors();
         if errors > 0 {
-            return Err(Error::Usage(format!(
-                "the validation layer reported {errors} error(s)"
-            )));
+            return Err(Error::Validation(errors));
         }
         Ok(())
     }

@@ -149,8 +149,9 @@ pub fn exact_image(
     let (w, h) = size;
     let (tiles_x, tiles_y) = (w.div_ceil(TILE), h.div_ceil(TILE));
     let mut bins: Vec<Vec<u32>> = vec![Vec::new(); (tiles_x * tiles_y) as usize];
-    let boxes = scene
-        .ellipsoids
+    let ellipsoids = scene.ellipsoid_vec();
+    let ellipsoids: &[crate::scene::Ellipsoid] = &ellipsoids;
+    let boxes = ellipsoids
         .iter()
         .map(|e| e.bounds())
         .chain(scene.cones.iter().map(|c| c.bounds()));
@@ -180,10 +181,10 @@ pub fn exact_image(
                         let cos = dir.dot(f);
                         let t_min = near / cos;
                         let mut best: Option<(f64, u32, DVec3, f64)> = None;
-                        let n_ell = scene.ellipsoids.len();
+                        let n_ell = ellipsoids.len();
                         for &g in &bins[tile as usize] {
                             let hit = if (g as usize) < n_ell {
-                                let e = &scene.ellipsoids[g as usize];
+                                let e = &ellipsoids[g as usize];
                                 intersect(e, camera.eye, dir, t_min).map(|t| {
                                     (t, normal(e, camera.eye + t * dir), e.radii.max_element())
                                 })

@@ -110,7 +110,7 @@ impl Reference {
         truth: Truth,
     ) -> Result<Self> {
         let truth = match truth {
-            Truth::Auto if scene.ellipsoids.len() <= CPU_TRUTH_MAX_GLYPHS => Truth::Cpu,
+            Truth::Auto if scene.ellipsoid_count() <= CPU_TRUTH_MAX_GLYPHS => Truth::Cpu,
             Truth::Auto => Truth::DeviceAnalytic,
             t => t,
         };
@@ -118,7 +118,7 @@ impl Reference {
             Truth::DeviceAnalytic => {
                 let img = renderer.render(Method::EXACT, camera)?;
                 let debug = img.debug.as_ref().ok_or_else(|| {
-                    Error::Usage("accuracy needs a renderer with the debug attachment".into())
+                    Error::Internal("accuracy needs a renderer with the debug attachment".into())
                 })?;
                 (0..img.depth.len())
                     .map(|k| {

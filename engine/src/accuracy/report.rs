@@ -7,13 +7,14 @@ use plotters::prelude::*;
 
 use super::AccuracyRow;
 use crate::error::{Error, Result};
+use crate::files::{write_atomic, write_atomic_with};
 
 pub fn write_all(dir: &Path, rows: &[AccuracyRow]) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let path = dir.join("accuracy.json");
     let text = serde_json::to_string_pretty(rows)
         .map_err(|e| Error::input(&path, format!("serialising: {e}")))?;
-    std::fs::write(&path, text + "\n").map_err(|e| Error::io(&path, e))?;
+    write_atomic(&path, (text + "\n").as_bytes())?;
     write_csv(&dir.join("accuracy.csv"), rows)?;
     write_pareto(&dir.join("pareto.svg"), rows)
 }
@@ -66,8 +67,12 @@ pub fn markdown_table(rows: &[AccuracyRow]) -> String {
 }
 
 fn write_csv(path: &Path, rows: &[AccuracyRow]) -> Result<()> {
+    write_atomic_with(path, |out| fill_csv(path, out, rows))
+}
+
+fn fill_csv(path: &Path, out: &mut dyn std::io::Write, rows: &[AccuracyRow]) -> Result<()> {
     let err = |e: csv::Error| Error::input(path, e.to_string());
-    let mut w = csv::Writer::from_path(path).map_err(err)?;
+    let mut w = csv::Writer::from_writer(out);
     w.write_record(COLUMNS).map_err(err)?;
     for r in rows {
         w.write_record([
@@ -118,6 +123,13 @@ pub fn pareto_front(rows: &[AccuracyRow]) -> Vec<usize> {
 }
 
 fn write_pareto(path: &Path, rows: &[AccuracyRow]) -> Result<()> {
+    let mut svg = String::new();
+    draw_pareto(path, &mut svg, rows)?;
+    write_atomic(path, svg.as_bytes())
+}
+
+/// Draws pareto.svg into `svg` (`path` only names it in errors).
+fn draw_pareto(path: &Path, svg: &mut String, rows: &[AccuracyRow]) -> Result<()> {
     let err = |e: String| Error::input(path, format!("drawing the plot: {e}"));
     let pts: Vec<(usize, f64, f64)> = rows
         .iter()
@@ -134,7 +146,7 @@ fn write_pareto(path: &Path, rows: &[AccuracyRow]) -> Result<()> {
     let (emin, emax) = pts
         .iter()
         .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.2), a.1.max(p.2)));
-    let root = SVGBackend::new(path, (820, 560)).into_drawing_area();
+    let root = SVGBackend::with_string(svg, (820, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let mut chart = ChartBuilder::on(&root)
         .caption(

@@ -52,7 +52,7 @@ fn run_child(program: &Path, args: &[String], out: &Path) -> Result<BenchSummary
         .output()
         .map_err(|e| Error::io(program, e))?;
     if !output.status.success() {
-        return Err(Error::Usage(format!(
+        return Err(Error::Environment(format!(
             "A/B: {} bench failed with {}: {}",
             program.display(),
             output.status,

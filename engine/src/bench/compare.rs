@@ -151,7 +151,7 @@ fn check_comparable(baseline: &BenchSummary, run: &BenchSummary) -> Result<()> {
     if problems.is_empty() {
         Ok(())
     } else {
-        Err(Error::Usage(format!(
+        Err(Error::Invalid(format!(
             "the baseline is not comparable with this run: {}",
             problems.join("; ")
         )))
@@ -168,10 +168,10 @@ pub fn compare(
 ) -> Result<Comparison> {
     let first = current
         .first()
-        .ok_or_else(|| Error::Usage("compare: no runs".into()))?;
+        .ok_or_else(|| Error::Internal("compare: no runs".into()))?;
     let baseline = reference
         .first()
-        .ok_or_else(|| Error::Usage("compare: no baseline".into()))?;
+        .ok_or_else(|| Error::Internal("compare: no baseline".into()))?;
     if reference.len() != 1 && reference.len() != current.len() {
         return Err(Error::Usage(format!(
             "compare: {} reference runs for {} current ones (one, or one per run)",
@@ -335,7 +335,7 @@ pub fn compare(
 /// and finite (a hand-edited or truncated baseline), naming the field.
 pub fn check_figures(s: &BenchSummary) -> Result<()> {
     let bad = |what: String| {
-        Err(Error::Usage(format!(
+        Err(Error::Invalid(format!(
             "a bench summary cannot be compared: {what}"
         )))
     };

@@ -277,7 +277,7 @@ pub fn collect(dir: &Path) -> Result<Vec<CellInstructions>> {
 /// frame per cell. `args` must make a `--frames` run (a fixed camera path).
 pub fn count(program: &Path, args: &[String], dir: &Path) -> Result<Vec<CellInstructions>> {
     if valgrind_version().is_none() {
-        return Err(Error::Usage(
+        return Err(Error::Environment(
             "--count-instructions needs Valgrind (`valgrind` on PATH; Debian: apt-get install \
              valgrind)"
                 .into(),
@@ -300,7 +300,7 @@ pub fn count(program: &Path, args: &[String], dir: &Path) -> Result<Vec<CellInst
         .output()
         .map_err(|e| Error::io(program, e))?;
     if !out.status.success() {
-        return Err(Error::Usage(format!(
+        return Err(Error::Environment(format!(
             "the bench under callgrind ({}) failed with {}: {}",
             program.display(),
             out.status,

@@ -7,14 +7,14 @@ use plotters::prelude::*;
 
 use super::runner::{BenchSummary, FrameSample};
 use crate::error::{Error, Result};
+use crate::files::{write_atomic, write_atomic_with};
 
 pub fn write_all(dir: &Path, summary: &BenchSummary, frames: &[FrameSample]) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     write_json(&dir.join("summary.json"), summary)?;
     write_csv(&dir.join("frames.csv"), summary, frames)?;
     let table = markdown_table(summary);
-    let path = dir.join("table.md");
-    std::fs::write(&path, table).map_err(|e| Error::io(&path, e))?;
+    write_atomic(&dir.join("table.md"), table.as_bytes())?;
     write_plot(&dir.join("fps.svg"), summary)
 }
 
@@ -33,19 +33,28 @@ pub fn write_named_comparison(
     let path = dir.join(name);
     let text = serde_json::to_string_pretty(comparison)
         .map_err(|e| Error::input(&path, format!("serialising: {e}")))?;
-    std::fs::write(&path, text + "\n").map_err(|e| Error::io(&path, e))
+    write_atomic(&path, (text + "\n").as_bytes())
 }
 
 fn write_json(path: &Path, summary: &BenchSummary) -> Result<()> {
     let text = serde_json::to_string_pretty(summary)
         .map_err(|e| Error::input(path, format!("serialising: {e}")))?;
-    std::fs::write(path, text + "\n").map_err(|e| Error::io(path, e))
+    write_atomic(path, (text + "\n").as_bytes())
 }
 
 /// One row per frame; the last column repeats the frame's cell's `instructions_per_frame`
 /// (callgrind counts whole slices of frames, not single frames; empty when not counted).
 fn write_csv(path: &Path, summary: &BenchSummary, frames: &[FrameSample]) -> Result<()> {
-    let mut w = csv::Writer::from_path(path).map_err(|e| Error::input(path, e.to_string()))?;
+    write_atomic_with(path, |out| fill_csv(path, out, summary, frames))
+}
+
+fn fill_csv(
+    path: &Path,
+    out: &mut dyn std::io::Write,
+    summary: &BenchSummary,
+    frames: &[FrameSample],
+) -> Result<()> {
+    let mut w = csv::Writer::from_writer(out);
     let opt = |v: Option<u64>| v.map(|x| x.to_string()).unwrap_or_default();
     w.write_record([
         "method",
@@ -84,14 +93,18 @@ fn write_csv(path: &Path, summary: &BenchSummary, frames: &[FrameSample]) -> Res
 
 /// The paper's Table 1: rows = glyph counts, columns = methods, mean FPS with GPU ms p50/p95.
 pub fn markdown_table(summary: &BenchSummary) -> String {
+    // A --frames run times a fixed number of frames, not seconds.
+    let per_cell = match summary.frames_per_cell {
+        Some(n) => format!("{n} frames per cell"),
+        None => format!("{} s per cell", summary.seconds_per_cell),
+    };
     let mut s = format!(
-        "Mean FPS (GPU ms p50 / p95) — {} ({}, {}), {}×{}, {} s per cell\n\n",
+        "Mean FPS (GPU ms p50 / p95) — {} ({}, {}), {}×{}, {per_cell}\n\n",
         summary.device.name,
         summary.device.kind,
         summary.device.driver,
         summary.size[0],
         summary.size[1],
-        summary.seconds_per_cell
     );
     s.push_str(&grid(summary, |c| match &c.gpu_ms {
         Some(g) => format!("{:.1} ({:.1} / {:.1})", c.fps, g.p50, g.p95),
@@ -162,6 +175,13 @@ fn ordered_methods(summary: &BenchSummary) -> Vec<String> {
 
 /// FPS against glyph count, log–log, one line per method.
 fn write_plot(path: &Path, summary: &BenchSummary) -> Result<()> {
+    let mut svg = String::new();
+    draw_plot(path, &mut svg, summary)?;
+    write_atomic(path, svg.as_bytes())
+}
+
+/// Draws fps.svg into `svg` (`path` only names it in errors).
+fn draw_plot(path: &Path, svg: &mut String, summary: &BenchSummary) -> Result<()> {
     let err = |e: String| Error::input(path, format!("drawing the plot: {e}"));
     let methods = ordered_methods(summary);
     let pts: Vec<(f64, f64)> = summary
@@ -179,7 +199,7 @@ fn write_plot(path: &Path, summary: &BenchSummary) -> Result<()> {
     let (ymin, ymax) = pts
         .iter()
         .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
-    let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
+    let root = SVGBackend::with_string(svg, (720, 480)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let mut chart = ChartBuilder::on(&root)
         .caption(

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use super::stats::{summarize, Summary};
 use crate::error::{Error, Result};
 use crate::render::{Culling, Method, Proxy, Renderer};
-use crate::scene::{Scene, TensorGrid, ELLIPSOID_INSTANCE_BYTES};
+use crate::scene::{Scene, TensorGrid, ELLIPSOID_INSTANCE_BYTES, MAX_GENERATED_GLYPHS};
 use crate::vk::frame::FrameRing;
 use crate::vk::{Context, DeviceInfo};
 
@@ -67,6 +67,81 @@ impl Default for BenchConfig {
             frames_per_cell: None,
             cull: Culling::Frustum,
         }
+    }
+}
+
+/// Largest `frames_per_cell` (`--frames`): far beyond any useful run, small enough that the
+/// per-frame samples (~100 bytes each) stay bounded.
+pub const MAX_FRAMES_PER_CELL: u32 = 10_000_000;
+/// Largest `warmup_frames`.
+pub const MAX_WARMUP_FRAMES: u32 = 1_000_000;
+/// Largest `rounds` (slices per cell).
+pub const MAX_ROUNDS: u32 = 10_000;
+/// Longest `seconds` per cell: a day.
+pub const MAX_SECONDS_PER_CELL: f64 = 86_400.0;
+
+impl BenchConfig {
+    /// Checks every number against its documented range (README, "bench options") before
+    /// anything is allocated; an error names the option (exit status 2).
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Usage(format!("bench: {m}")));
+        if self.methods.is_empty() {
+            return bad("no methods given".into());
+        }
+        if !(self.seconds.is_finite() && self.seconds > 0.0 && self.seconds <= MAX_SECONDS_PER_CELL)
+        {
+            return bad(format!(
+                "--seconds must be in (0, {MAX_SECONDS_PER_CELL}], got {}",
+                self.seconds
+            ));
+        }
+        if self.scene.is_none() {
+            if self.counts.is_empty() {
+                return bad("--counts is empty".into());
+            }
+            if let Some(&n) = self
+                .counts
+                .iter()
+                .find(|&&n| n == 0 || n > MAX_GENERATED_GLYPHS)
+            {
+                return bad(format!(
+                    "--counts {n}: each count must be in 1..={MAX_GENERATED_GLYPHS} (the \
+                     scene limit on generated glyphs)"
+                ));
+            }
+        }
+        if !(1..=MAX_ROUNDS).contains(&self.rounds) {
+            return bad(format!(
+                "--rounds must be in 1..={MAX_ROUNDS}, got {}",
+                self.rounds
+            ));
+        }
+        if self.warmup_frames > MAX_WARMUP_FRAMES {
+            return bad(format!(
+                "--warmup-frames must be at most {MAX_WARMUP_FRAMES}, got {}",
+                self.warmup_frames
+            ));
+        }
+        if let Some(f) = self.frames_per_cell {
+            if !(1..=MAX_FRAMES_PER_CELL).contains(&f) {
+                return bad(format!(
+                    "--frames must be in 1..={MAX_FRAMES_PER_CELL}, got {f}"
+                ));
+            }
+        }
+        if !(self.rotation_period_s.is_finite() && self.rotation_period_s > 0.0) {
+            return bad(format!(
+                "the rotation period must be > 0 s, got {}",
+                self.rotation_period_s
+            ));
+        }
+        if !(1..=16).contains(&self.frames_in_flight) {
+            return bad(format!(
+                "frames in flight must be in 1..=16, got {}",
+                self.frames_in_flight
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -186,49 +261,46 @@ pub fn run(
     config: &BenchConfig,
     progress: &mut dyn Progress,
 ) -> Result<(BenchSummary, Vec<FrameSample>)> {
-    if config.methods.is_empty() {
-        return Err(Error::Usage("bench: no methods given".into()));
-    }
-    if !(config.seconds.is_finite() && config.seconds > 0.0) {
-        return Err(Error::Usage(format!(
-            "bench: --seconds must be > 0, got {}",
-            config.seconds
-        )));
-    }
-    let scenes: Vec<(usize, Scene)> = match &config.scene {
-        Some((_, s)) => vec![(s.ellipsoids.len(), s.clone())],
-        None => {
-            if config.counts.is_empty() || config.counts.contains(&0) {
-                return Err(Error::Usage("bench: --counts must be positive".into()));
-            }
-            config
-                .counts
-                .iter()
-                .map(|&n| {
-                    let grid = TensorGrid {
-                        count: n,
-                        seed: config.seed,
-                        spacing: 1.0,
-                        scale: 0.9,
-                        center: DVec3::ZERO,
-                    };
-                    (n, Scene::from_grid(grid))
-                })
-                .collect()
-        }
+    config.validate()?;
+    // Glyph counts of the cells; each generated grid is made when its cells run and dropped
+    // after them, so the host holds one scene at a time.
+    let counts: Vec<usize> = match &config.scene {
+        Some((_, s)) => vec![s.ellipsoid_count()],
+        None => config.counts.clone(),
     };
-    if config.frames_per_cell == Some(0) {
-        return Err(Error::Usage("bench: --frames must be at least 1".into()));
-    }
-    let total = config.seconds * (scenes.len() * config.methods.len()) as f64;
+    let total = config.seconds * (counts.len() * config.methods.len()) as f64;
     progress.start(total);
     let rounds = config.rounds.max(1);
-    let mut ring = FrameRing::new(ctx, config.frames_in_flight, "bench")?;
     let mut slice_log = super::instructions::SliceLog::from_env()?;
+    // Counted under callgrind: one frame in flight, so that recording never overlaps
+    // lavapipe's execution of the previous frame. The work is the same; what changes is that
+    // the threads no longer contend for Mesa's locks, whose slow paths (futex waits, wake-ups)
+    // otherwise add a load-dependent 0.5–1.2 % to a small frame's count (measured with two
+    // counted benches side by side).
+    let in_flight = if slice_log.active() {
+        1
+    } else {
+        config.frames_in_flight
+    };
+    let mut ring = FrameRing::new(ctx, in_flight, "bench")?;
     let mut cells_out = Vec::new();
     let mut frames_out = Vec::new();
-    for (count, scene) in scenes {
-        let mut renderer = Renderer::new(ctx, &scene, config.size)?;
+    for count in counts {
+        let generated;
+        let scene = match &config.scene {
+            Some((_, s)) => s,
+            None => {
+                generated = Scene::from_grid(TensorGrid {
+                    count,
+                    seed: config.seed,
+                    spacing: 1.0,
+                    scale: 0.9,
+                    center: DVec3::ZERO,
+                });
+                &generated
+            }
+        };
+        let mut renderer = Renderer::new(ctx, scene, config.size)?;
         renderer.set_culling(config.cull)?;
         for m in &config.methods {
             renderer.prepare(*m)?;

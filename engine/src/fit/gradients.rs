@@ -32,6 +32,9 @@ pub enum BvecLayout {
     RowPerVolume,
 }
 
+/// Largest b-value accepted (s/mm²): ten times the strongest preclinical scanners.
+pub const MAX_B_VALUE: f64 = 1e6;
+
 #[derive(Clone, Debug)]
 pub struct GradientTable {
     /// b-values as given (s/mm²), one per volume; those ≤ [`B0_THRESHOLD`] are b = 0 volumes.
@@ -65,6 +68,15 @@ impl GradientTable {
                 return Err(Error::input(
                     bval,
                     format!("volume {i}: b-value {b} is not a finite number ≥ 0"),
+                ));
+            }
+            if b > MAX_B_VALUE {
+                return Err(Error::input(
+                    bval,
+                    format!(
+                        "volume {i}: b-value {b:e} is out of range (0 ≤ b ≤ {MAX_B_VALUE:e} \
+                         s/mm²; clinical scans use up to ~1e4, preclinical ones ~1e5)"
+                    ),
                 ));
             }
         }
@@ -203,6 +215,8 @@ impl GradientTable {
 /// Rows of numbers: blank lines and `#` comments skipped, values split on whitespace or
 /// commas. "nan" / "NaN" parse (b = 0 volumes carry them).
 fn numbers(text: &str, path: &Path) -> Result<Vec<Vec<f64>>> {
+    // A UTF-8 byte-order mark (Windows editors write one) is not part of the first number.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut rows = Vec::new();
     for (line_no, line) in text.lines().enumerate() {
         let line = line.split('#').next().unwrap_or("");

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use nifti::{Endianness, InMemNiftiVolume, IntoNdArray, NiftiObject, NiftiType, ReaderOptions};
+use nifti::{Endianness, InMemNiftiVolume, IntoNdArray, NiftiType};
 
 use crate::error::{Error, Result};
 
@@ -39,30 +39,23 @@ impl Image {
     }
 }
 
-/// Reads `.nii` or `.nii.gz`. f32 keeps memory at half of f64 for whole-brain data; it holds
-/// every integer input exactly up to 2²⁴, far more precision than MR signals have.
+/// Reads `.nii` or `.nii.gz` through the scene's strict reader ([`read_nifti`]: gzip verified
+/// to its trailer, datatype, bitpix, vox_offset, size overflow and truncation checked), so
+/// `fit` and `render` accept and refuse the same files with the same messages. Samples are kept
+/// as f32: half the memory of f64 for whole-brain data, and exact for every integer input up to
+/// 2²⁴, far more precision than MR signals have.
+///
+/// [`read_nifti`]: crate::scene::field::read_nifti
 pub fn read(path: &Path) -> Result<Image> {
-    if !path.is_file() {
-        return Err(Error::input(path, "file not found"));
-    }
-    let obj = ReaderOptions::new()
-        .read_file(path)
-        .map_err(|e| Error::input(path, format!("not a readable NIfTI-1 image: {e}")))?;
-    let header = obj.header().clone();
-    let dims: Vec<usize> = header
-        .dim()
-        .map_err(|e| Error::input(path, format!("bad dimensions: {e}")))?
-        .iter()
-        .map(|&d| d as usize)
-        .collect();
-    let array = obj
-        .into_volume()
-        .into_ndarray::<f32>()
-        .map_err(|e| Error::input(path, format!("cannot read the voxel data: {e}")))?;
-    // The array is indexed (x, y, z, …); iterating its transpose walks x fastest, which is
-    // file order whatever the array's memory layout.
-    let data: Vec<f32> = array.t().iter().copied().collect();
-    Ok(Image { dims, data, header })
+    let volume = crate::scene::field::read_nifti(path)?;
+    let header = NiftiHeader::from_file(path)
+        .map_err(|e| Error::input(path, format!("not a readable NIfTI-1 header: {e}")))?;
+    let data: Vec<f32> = volume.data.iter().map(|&v| v as f32).collect();
+    Ok(Image {
+        dims: volume.dims,
+        data,
+        header,
+    })
 }
 
 /// Writes `data` (file order, x fastest) of shape `dims` as float32 to `path` (gzip when it
@@ -124,13 +117,17 @@ pub fn write_f32(
     header.slice_start = 0;
     header.slice_end = 0;
     header.descrip = description.as_bytes().iter().copied().take(79).collect();
-    nifti::writer::WriterOptions::new(path)
+    // Written beside `path` under a temporary name that keeps the `.nii(.gz)` suffix (the
+    // writer picks gzip from it), then renamed: a full disk leaves no truncated image.
+    let out = crate::files::AtomicFile::new(path)?;
+    nifti::writer::WriterOptions::new(out.temp_path())
         .reference_header(&header)
         .write_nifti(&array)
         .map_err(|e| match e {
             nifti::NiftiError::Io(source) => Error::io(path, source),
             e => bad(format!("cannot write: {e}")),
-        })
+        })?;
+    out.commit()
 }
 
 #[cfg(test)]

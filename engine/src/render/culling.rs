@@ -22,54 +22,105 @@ pub struct Brick {
 /// million glyphs stay a few thousand draws at most.
 const TARGET_PER_BRICK: usize = 512;
 
-/// Sorts glyphs into bricks. Returns the new order (indices into `glyphs`) and the bricks.
-pub fn build_bricks(glyphs: &[Ellipsoid]) -> (Vec<usize>, Vec<Brick>) {
-    if glyphs.is_empty() {
-        return (Vec::new(), Vec::new());
+/// Places a stream of glyphs into bricks without holding the stream: a counting sort by the
+/// cell of each glyph's centre. [`BrickSorter::new`] walks the centres twice (their bounds, then
+/// how many fall in each cell); [`place`](BrickSorter::place) then gives each glyph, in stream
+/// order, its slot in the brick-ordered buffer and [`finish`](BrickSorter::finish) the bricks.
+/// Within a brick, glyphs keep their stream order (what a stable sort by cell gives).
+pub struct BrickSorter {
+    lo: DVec3,
+    extent: DVec3,
+    side: usize,
+    /// Next free slot per cell.
+    cursor: Vec<u32>,
+    /// First slot per cell.
+    start: Vec<u32>,
+    /// Bounds and largest semi-axis of each cell's glyphs so far.
+    cell: Vec<Option<(DVec3, DVec3, f64)>>,
+}
+
+impl BrickSorter {
+    /// `centers` makes the stream's centres, in order (called twice). `None` for no glyphs.
+    pub fn new<I: Iterator<Item = DVec3>>(centers: impl Fn() -> I) -> Option<Self> {
+        let (lo, hi, n) = centers().fold(None, |acc: Option<(DVec3, DVec3, usize)>, c| {
+            Some(match acc {
+                None => (c, c, 1),
+                Some((lo, hi, n)) => (lo.min(c), hi.max(c), n + 1),
+            })
+        })?;
+        let cells = n.div_ceil(TARGET_PER_BRICK).max(1);
+        let side = (cells as f64).cbrt().ceil().max(1.0) as usize;
+        let extent = (hi - lo).max(DVec3::splat(1e-300));
+        let mut sorter = BrickSorter {
+            lo,
+            extent,
+            side,
+            cursor: vec![0; side * side * side],
+            start: Vec::new(),
+            cell: vec![None; side * side * side],
+        };
+        for c in centers() {
+            let k = sorter.cell_of(c);
+            sorter.cursor[k] += 1;
+        }
+        let mut first = 0u32;
+        for c in sorter.cursor.iter_mut() {
+            let count = *c;
+            *c = first;
+            first += count;
+        }
+        sorter.start = sorter.cursor.clone();
+        Some(sorter)
     }
-    let (lo, hi) = glyphs
-        .iter()
-        .map(|g| (g.center, g.center))
-        .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
-        .unwrap_or((DVec3::ZERO, DVec3::ZERO));
-    let cells = glyphs.len().div_ceil(TARGET_PER_BRICK).max(1);
-    let side = (cells as f64).cbrt().ceil().max(1.0) as usize;
-    let extent = (hi - lo).max(DVec3::splat(1e-300));
-    let cell_of = |p: DVec3| {
-        let q = ((p - lo) / extent * side as f64).floor();
+
+    fn cell_of(&self, p: DVec3) -> usize {
+        let side = self.side;
+        let q = ((p - self.lo) / self.extent * side as f64).floor();
         let c = |x: f64| (x.max(0.0) as usize).min(side - 1);
         c(q.x) + side * (c(q.y) + side * c(q.z))
-    };
-    let keys: Vec<usize> = glyphs.iter().map(|g| cell_of(g.center)).collect();
-    let mut order: Vec<usize> = (0..glyphs.len()).collect();
-    order.sort_by_key(|&i| keys[i]);
-    let mut bricks = Vec::new();
-    let mut start = 0;
-    while start < order.len() {
-        let key = keys[order[start]];
-        let mut end = start;
-        while end < order.len() && keys[order[end]] == key {
-            end += 1;
-        }
-        let members = &order[start..end];
-        let (blo, bhi) = members
-            .iter()
-            .map(|&i| glyphs[i].bounds())
-            .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
-            .unwrap_or((DVec3::ZERO, DVec3::ZERO));
-        bricks.push(Brick {
-            first: start as u32,
-            count: (end - start) as u32,
-            center: (blo + bhi) * 0.5,
-            radius: ((bhi - blo) * 0.5).length(),
-            max_glyph_radius: members
-                .iter()
-                .map(|&i| glyphs[i].radii.max_element())
-                .fold(0.0, f64::max),
-        });
-        start = end;
     }
-    (order, bricks)
+
+    /// The slot of the next glyph of the stream (the same stream as the centres).
+    pub fn place(&mut self, g: &Ellipsoid) -> usize {
+        let k = self.cell_of(g.center);
+        let slot = self.cursor[k];
+        self.cursor[k] += 1;
+        let (lo, hi) = g.bounds();
+        let r = g.radii.max_element();
+        self.cell[k] = Some(match self.cell[k] {
+            None => (lo, hi, 0.0f64.max(r)),
+            Some((a, b, m)) => (a.min(lo), b.max(hi), m.max(r)),
+        });
+        slot as usize
+    }
+
+    /// The bricks, in cell order: one per cell that holds glyphs.
+    pub fn finish(self) -> Vec<Brick> {
+        (0..self.cell.len())
+            .filter_map(|k| {
+                let (blo, bhi, max_r) = self.cell[k]?;
+                Some(Brick {
+                    first: self.start[k],
+                    count: self.cursor[k] - self.start[k],
+                    center: (blo + bhi) * 0.5,
+                    radius: ((bhi - blo) * 0.5).length(),
+                    max_glyph_radius: max_r,
+                })
+            })
+            .collect()
+    }
+}
+
+/// Sorts glyphs into bricks. Returns the new order (indices into `glyphs`) and the bricks.
+pub fn build_bricks(glyphs: &[Ellipsoid]) -> (Vec<usize>, Vec<Brick>) {
+    let Some(mut sorter) = BrickSorter::new(|| glyphs.iter().map(|g| g.center)) else {
+        return (Vec::new(), Vec::new());
+    };
+    let mut order = vec![0; glyphs.len()];
+    for (i, g) in glyphs.iter().enumerate() {
+        order[sorter.place(g)] = i;
+    }
+    (order, sorter.finish())
 }
 
 /// The four side planes and the near plane of a camera's frustum (no far plane: the

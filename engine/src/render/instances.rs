@@ -7,7 +7,7 @@ use ash::vk;
 use glam::DVec3;
 use gpu_allocator::MemoryLocation;
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::scene::{Cone, ConeInstance, Ellipsoid, EllipsoidInstance};
 use crate::vk::command::{copy_buffer, memory_barrier, submit_once};
 use crate::vk::{Buffer, Context};
@@ -33,6 +33,41 @@ impl InstanceBuffer {
         Self::upload(ctx, "ellipsoid instances", &records)
     }
 
+    /// `count` ellipsoid records written by `fill` (each slot exactly once) straight into
+    /// upload memory: the device buffer itself on unified memory (lavapipe, integrated GPUs),
+    /// else a staging buffer copied to device-local memory. No host-side vector of records, so
+    /// a scene streams into the GPU through a bounded working set. `None` when `count` is 0.
+    pub fn ellipsoids_with(
+        ctx: &Arc<Context>,
+        count: usize,
+        fill: impl FnOnce(&mut [EllipsoidInstance]) -> Result<()>,
+    ) -> Result<Option<Self>> {
+        if count == 0 {
+            return Ok(None);
+        }
+        let name = "ellipsoid instances";
+        let bytes = (count as u64)
+            .checked_mul(crate::scene::ELLIPSOID_INSTANCE_BYTES as u64)
+            .ok_or_else(|| Error::Internal(format!("{count} instances overflow a buffer")))?;
+        let usage = instance_usage(ctx);
+        let fill_bytes = |b: &mut [u8]| -> Result<()> {
+            let records = bytemuck::try_cast_slice_mut::<u8, EllipsoidInstance>(b)
+                .map_err(|e| Error::Internal(format!("mapped instance memory: {e}")))?;
+            fill(records)
+        };
+        let buffer = if ctx.info.unified_memory() {
+            let mut buffer = Buffer::new(ctx, name, bytes, usage, MemoryLocation::CpuToGpu)?;
+            fill_bytes(buffer.mapped_mut()?)?;
+            buffer
+        } else {
+            upload_device_local_with(ctx, name, bytes, usage, fill_bytes)?
+        };
+        Ok(Some(InstanceBuffer {
+            buffer,
+            count: count as u32,
+        }))
+    }
+
     /// Packs and uploads `cones`; `None` when there are none.
     pub fn cones(ctx: &Arc<Context>, cones: &[Cone], origin: DVec3) -> Result<Option<Self>> {
         let records: Vec<ConeInstance> = cones
@@ -50,20 +85,28 @@ impl InstanceBuffer {
         if records.is_empty() {
             return Ok(None);
         }
-        // Where the device has buffer device addresses, the records are also readable as a
-        // storage buffer: the compute visibility path (`splat`) reads them that way.
-        let usage = if ctx.info.compute_visibility {
-            vk::BufferUsageFlags::VERTEX_BUFFER
-                | vk::BufferUsageFlags::STORAGE_BUFFER
-                | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS
-        } else {
-            vk::BufferUsageFlags::VERTEX_BUFFER
-        };
-        let buffer = upload_device_local(ctx, name, bytemuck::cast_slice(records), usage)?;
+        let buffer = upload_device_local(
+            ctx,
+            name,
+            bytemuck::cast_slice(records),
+            instance_usage(ctx),
+        )?;
         Ok(Some(InstanceBuffer {
             buffer,
             count: records.len() as u32,
         }))
+    }
+}
+
+/// How instance records are used: vertex input, and where the device has buffer device
+/// addresses also a storage buffer (the compute visibility path, `splat`, reads them that way).
+fn instance_usage(ctx: &Context) -> vk::BufferUsageFlags {
+    if ctx.info.compute_visibility {
+        vk::BufferUsageFlags::VERTEX_BUFFER
+            | vk::BufferUsageFlags::STORAGE_BUFFER
+            | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS
+    } else {
+        vk::BufferUsageFlags::VERTEX_BUFFER
     }
 }
 
@@ -75,21 +118,37 @@ pub fn upload_device_local(
     bytes: &[u8],
     usage: vk::BufferUsageFlags,
 ) -> Result<Buffer> {
-    let staging = Buffer::with_data(
+    upload_device_local_with(ctx, name, bytes.len() as u64, usage, |b| {
+        b.copy_from_slice(bytes);
+        Ok(())
+    })
+}
+
+/// [`upload_device_local`] of `size` bytes that `fill` writes into the staging buffer.
+pub fn upload_device_local_with(
+    ctx: &Arc<Context>,
+    name: &str,
+    size: u64,
+    usage: vk::BufferUsageFlags,
+    fill: impl FnOnce(&mut [u8]) -> Result<()>,
+) -> Result<Buffer> {
+    let mut staging = Buffer::new(
         ctx,
         &format!("{name} staging"),
-        bytes,
+        size,
         vk::BufferUsageFlags::TRANSFER_SRC,
+        MemoryLocation::CpuToGpu,
     )?;
+    fill(staging.mapped_mut()?)?;
     let buffer = Buffer::new(
         ctx,
         name,
-        bytes.len() as u64,
+        size,
         usage | vk::BufferUsageFlags::TRANSFER_DST,
         MemoryLocation::GpuOnly,
     )?;
     submit_once(ctx, &format!("upload {name}"), |cmd| {
-        copy_buffer(ctx, cmd, &staging, &buffer, bytes.len() as u64);
+        copy_buffer(ctx, cmd, &staging, &buffer, size);
         // The copy must land before vertex fetch in any later submission.
         memory_barrier(
             ctx,

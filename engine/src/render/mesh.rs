@@ -32,7 +32,7 @@ pub struct MeshPass {
 impl MeshPass {
     pub fn new(ctx: &Arc<Context>, sphere_vertices: u32, attachments: Attachments) -> Result<Self> {
         let sphere = repulsion_sphere(sphere_vertices as usize, SPHERE_SEED)
-            .map_err(|e| Error::Usage(format!("poly{sphere_vertices}: {e}")))?;
+            .map_err(|e| Error::Internal(format!("poly{sphere_vertices}: {e}")))?;
         // Triangles in vertex-cache order, vertices in first-use order (mesh::vertex_cache).
         let (sphere_indices, old_of_new) =
             crate::mesh::vertex_cache::optimize(&sphere.indices, sphere.vertices.len());

@@ -97,7 +97,8 @@ impl SdfSettings {
                 Error::Usage(format!(
                     "sdf setting {pair:?}: expected steps=N (1..=100000), eps=X (0 < X < 1), \
                      normals=analytic|central, bound=directional|lipschitz, \
-                     refine=newton|none, miss=closest|march, lod=PIXELS, proxy=box|quad"
+                     refine=newton|none, miss=closest|march, lod=PIXELS (0..=1000000), \
+                     proxy=box|quad"
                 ))
             };
             let (k, v) = pair.split_once('=').ok_or_else(bad)?;
@@ -141,7 +142,7 @@ impl SdfSettings {
                     s.lod_px = v
                         .parse()
                         .ok()
-                        .filter(|p: &f32| p.is_finite() && *p >= 0.0)
+                        .filter(|p: &f32| (0.0..=MAX_LOD_PX).contains(p))
                         .ok_or_else(bad)?
                 }
                 "proxy" => s.proxy = Proxy::parse(v).ok_or_else(bad)?,
@@ -212,6 +213,10 @@ impl Default for SplatSettings {
         }
     }
 }
+
+/// Largest `lod=` radius in pixels: beyond any image's size, so every value in range means
+/// something.
+pub const MAX_LOD_PX: f32 = 1e6;
 
 impl SplatSettings {
     /// Parses `march=analytic|sdf:max=PIXELS` (the part after `splat:`).
@@ -488,6 +493,8 @@ mod tests {
         // The name round-trips.
         assert_eq!(m.name().parse::<Method>().unwrap(), m);
         assert!("sdf:steps=0".parse::<Method>().is_err());
+        assert!("sdf:lod=99999999999".parse::<Method>().is_err());
+        assert!("sdf:lod=1000000".parse::<Method>().is_ok());
         assert!("sdf:colour=red".parse::<Method>().is_err());
         let m: Method = "splat:march=sdf".parse().unwrap();
         assert_eq!(m.name(), "splat:march=sdf");

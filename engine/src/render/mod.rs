@@ -24,11 +24,11 @@ pub use occlusion::Culling;
 pub use target::{Attachments, RenderTarget, RenderedImage};
 
 use crate::error::Result;
-use crate::scene::{Camera, Ellipsoid, FrameConstants, Scene};
+use crate::scene::{Camera, EllipsoidInstance, FrameConstants, Scene};
 use crate::vk::command::submit_once;
 use crate::vk::Context;
 use box_proxy::{ProxyPass, ProxyShader};
-use culling::{build_bricks, visible_ranges, Brick, Frustum};
+use culling::{visible_ranges, Brick, BrickSorter, Frustum};
 use instances::InstanceBuffer;
 use mesh::MeshPass;
 use occlusion::{OcclusionCuller, LATE_DRAW};
@@ -99,9 +99,25 @@ impl Renderer {
         let target = RenderTarget::new(ctx, size.0, size.1, attachments)?;
         let (origin, radius) = scene.bounding_sphere();
         // Stored in brick order, so that a visible brick is one range of the instance buffer.
-        let (order, bricks) = build_bricks(&scene.ellipsoids);
-        let ordered: Vec<Ellipsoid> = order.iter().map(|&i| scene.ellipsoids[i]).collect();
-        let ellipsoids = InstanceBuffer::ellipsoids(ctx, &ordered, origin)?;
+        // Stored in brick order (a visible brick is one range of the instance buffer), packed
+        // straight into upload memory as the scene streams its glyphs: the host never holds
+        // all of them (README, "Memory").
+        let mut bricks = Vec::new();
+        let ellipsoids = match BrickSorter::new(|| scene.ellipsoid_centers()) {
+            None => None,
+            Some(mut sorter) => {
+                let buffer =
+                    InstanceBuffer::ellipsoids_with(ctx, scene.ellipsoid_count(), |records| {
+                        for e in scene.ellipsoids() {
+                            let slot = sorter.place(&e);
+                            records[slot] = EllipsoidInstance::pack(&e, origin);
+                        }
+                        Ok(())
+                    })?;
+                bricks = sorter.finish();
+                buffer
+            }
+        };
         let cones = InstanceBuffer::cones(ctx, &scene.cones, origin)?;
         Ok(Renderer {
             ctx: ctx.clone(),

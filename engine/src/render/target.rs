@@ -91,9 +91,13 @@ impl RenderedImage {
             .collect()
     }
 
+    /// Writes the image as an 8-bit RGBA PNG, atomically (whole or not at all).
     pub fn save_png(&self, path: &Path) -> Result<()> {
-        let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
-        let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), self.width, self.height);
+        crate::files::write_atomic_with(path, |out| self.encode_png(path, out))
+    }
+
+    fn encode_png(&self, path: &Path, out: &mut dyn std::io::Write) -> Result<()> {
+        let mut encoder = png::Encoder::new(out, self.width, self.height);
         encoder.set_color(png::ColorType::Rgba);
         encoder.set_depth(png::BitDepth::Eight);
         let mut writer = encoder

@@ -36,6 +36,13 @@ impl Camera {
                 "camera: eye, target and up must be finite numbers".into(),
             ));
         }
+        // Ten times the scene's coordinate limit, so any scene can be seen from outside it.
+        let limit = 10.0 * super::glyph::MAX_COORDINATE;
+        if self.eye.abs().max_element() > limit || self.target.abs().max_element() > limit {
+            return Err(Error::Scene(format!(
+                "camera: eye and target coordinates must be within ±{limit:e}"
+            )));
+        }
         let f = self.target - self.eye;
         if f.length() <= f64::EPSILON * self.eye.length().max(1.0) {
             return Err(Error::Scene(

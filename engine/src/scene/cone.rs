@@ -7,7 +7,9 @@
 
 use glam::{DMat3, DQuat, DVec3, Vec3};
 
-use super::glyph::{pack_color, pack_quaternion, unpack_quaternion, AXES_TOLERANCE};
+use super::glyph::{
+    check_coordinates, check_size, pack_color, pack_quaternion, unpack_quaternion, AXES_TOLERANCE,
+};
 use crate::error::{Error, Result};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,9 +27,7 @@ pub struct Cone {
 impl Cone {
     pub fn validate(&self, what: &str) -> Result<()> {
         let bad = |m: String| Err(Error::Scene(format!("{what}: {m}")));
-        if !self.center.is_finite() {
-            return bad("center is not finite".into());
-        }
+        check_coordinates(what, "center", self.center)?;
         if !(self.half_angle_deg > 0.0 && self.half_angle_deg < 90.0) {
             return bad(format!(
                 "half_angle_deg {} must be in (0, 90)",
@@ -40,6 +40,7 @@ impl Cone {
                 self.half_size
             ));
         }
+        check_size(what, "half_size", self.half_size)?;
         for (k, a) in self.axes.iter().enumerate() {
             if !a.is_finite() || (a.length() - 1.0).abs() > AXES_TOLERANCE {
                 return bad(format!("axes[{k}] must be a finite unit vector"));

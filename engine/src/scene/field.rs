@@ -512,20 +512,11 @@ fn decode<T: DataElement>(
 /// scl_slope/scl_inter when scl_slope is finite and non-zero (the NIfTI rule).
 pub fn read_nifti(path: &Path) -> Result<Volume> {
     let err = |m: String| Error::input(path, m);
-    // The reader picks gzip from the name; a compressed file under another name would read as
-    // garbage, so say what it is.
-    {
-        use std::io::Read;
-        let mut magic = [0u8; 2];
-        let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-        let n = f.read(&mut magic).map_err(|e| Error::io(path, e))?;
-        let gz_name = path.to_string_lossy().ends_with(".gz");
-        if n == 2 && magic == [0x1f, 0x8b] && !gz_name {
-            return Err(err(
-                "gzip-compressed, but the name does not end in .gz".into()
-            ));
-        }
+    if !path.is_file() {
+        return Err(err("file not found".into()));
     }
+    // gzip read to its trailer (CRC-32 and length) first: the reader below stops early.
+    crate::files::gzip::verify_nifti(path)?;
     let header = NiftiHeader::from_file(path).map_err(|e| nifti_err(path, e))?;
     if header.sizeof_hdr != 348 {
         return Err(err(format!(

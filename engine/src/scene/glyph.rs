@@ -16,6 +16,43 @@ pub struct Ellipsoid {
     pub color: Vec3,
 }
 
+/// Largest magnitude of any world coordinate or length in a scene (centres, radii, cone sizes,
+/// grid extents): far beyond any real field of view in mm, small enough that what is drawn
+/// stays meaningful in the GPU's f32 (README, "Limits"). Larger numbers are errors, not an
+/// empty picture.
+pub const MAX_COORDINATE: f64 = 1e9;
+/// Smallest largest-semi-axis of a glyph (or cone half-size): its square stays a normal f32.
+pub const MIN_GLYPH_SIZE: f64 = 1e-15;
+
+/// Checks that every component of `v` has magnitude at most [`MAX_COORDINATE`].
+pub(crate) fn check_coordinates(what: &str, name: &str, v: DVec3) -> Result<()> {
+    if !v.is_finite() {
+        return Err(Error::Scene(format!(
+            "{what}: {name} {:?} is not finite",
+            v.to_array()
+        )));
+    }
+    if v.abs().max_element() > MAX_COORDINATE {
+        return Err(Error::Scene(format!(
+            "{what}: {name} {:?} is out of range (|coordinates| ≤ {MAX_COORDINATE:e})",
+            v.to_array()
+        )));
+    }
+    Ok(())
+}
+
+/// Checks a glyph size (largest semi-axis, cone half-size) against
+/// [`MIN_GLYPH_SIZE`]..=[`MAX_COORDINATE`].
+pub(crate) fn check_size(what: &str, name: &str, size: f64) -> Result<()> {
+    if !(MIN_GLYPH_SIZE..=MAX_COORDINATE).contains(&size) {
+        return Err(Error::Scene(format!(
+            "{what}: {name} {size:e} is out of range ({MIN_GLYPH_SIZE:e} ≤ size ≤ \
+             {MAX_COORDINATE:e})"
+        )));
+    }
+    Ok(())
+}
+
 /// Tolerance for "orthonormal" axes in scene files (real data is stored in f32).
 pub const AXES_TOLERANCE: f64 = 1e-3;
 
@@ -23,15 +60,14 @@ impl Ellipsoid {
     /// Checks the glyph; `what` names it in errors ("glyphs[3]").
     pub fn validate(&self, what: &str) -> Result<()> {
         let bad = |m: String| Err(Error::Scene(format!("{what}: {m}")));
-        if !self.center.is_finite() {
-            return bad(format!("center {:?} is not finite", self.center.to_array()));
-        }
+        check_coordinates(what, "center", self.center)?;
         if !self.radii.is_finite() || self.radii.min_element() <= 0.0 {
             return bad(format!(
                 "radii {:?} must be finite and > 0",
                 self.radii.to_array()
             ));
         }
+        check_size(what, "largest radius", self.radii.max_element())?;
         for (k, a) in self.axes.iter().enumerate() {
             if !a.is_finite() {
                 return bad(format!("axes[{k}] is not finite"));

@@ -67,7 +67,7 @@ impl SceneInfo {
     pub fn of(scene: &Scene) -> SceneInfo {
         let stats = scene.field_stats();
         SceneInfo {
-            glyphs: scene.ellipsoids.len(),
+            glyphs: scene.ellipsoid_count(),
             tensor_glyphs: stats.drawn,
             selected: stats.selected,
             skipped: stats.skipped,
@@ -78,7 +78,7 @@ impl SceneInfo {
                 .bounds()
                 .map(|(lo, hi)| [lo.to_array(), hi.to_array()]),
             bytes_per_glyph: ELLIPSOID_INSTANCE_BYTES,
-            gpu_bytes: ELLIPSOID_INSTANCE_BYTES * scene.ellipsoids.len(),
+            gpu_bytes: ELLIPSOID_INSTANCE_BYTES * scene.ellipsoid_count(),
             fields: scene
                 .fields
                 .iter()

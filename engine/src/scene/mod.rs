@@ -104,7 +104,13 @@ pub struct Scene {
     pub camera: Option<Camera>,
     pub background: [f32; 3],
     pub size: Option<(u32, u32)>,
-    pub ellipsoids: Vec<Ellipsoid>,
+    /// Ellipsoids listed one by one or read from tensor fields, in file order.
+    pub listed: Vec<Ellipsoid>,
+    /// Generated grids (`tensor_grid` entries, `bench --counts`). Their glyphs are made when
+    /// they are needed, one at a time ([`Scene::ellipsoids`]), never all held on the host: a
+    /// 20 M-glyph grid costs its 32-byte GPU records and a bounded working set, not 136 bytes
+    /// of f64 per glyph (twice, in the brick sort).
+    pub grids: Vec<TensorGrid>,
     /// Uncertainty cones (empty when the scene has none: then no cone pipeline is built).
     pub cones: Vec<Cone>,
     /// One report per `tensor_field` entry: files, affine, drawn and skipped voxels. Empty for
@@ -130,6 +136,8 @@ impl Scene {
 
     /// Parses a scene whose relative paths resolve against `base_dir`.
     pub fn from_json_in(text: &str, base_dir: &Path) -> Result<Scene> {
+        // A UTF-8 byte-order mark (Windows editors write one) is not JSON; skip it.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let file: SceneFile = serde_json::from_str(text).map_err(|e| {
             let hint = if text.contains("NaN") || text.contains("Infinity") {
                 " (JSON has no NaN or Infinity; every number must be finite)"
@@ -163,7 +171,8 @@ impl Scene {
             Some([w, h]) => return Err(Error::Scene(format!("size {w}x{h}: both must be > 0"))),
             None => None,
         };
-        let mut ellipsoids = Vec::new();
+        let mut listed = Vec::new();
+        let mut grids = Vec::new();
         let mut cones = Vec::new();
         let mut fields = Vec::new();
         for (i, g) in file.glyphs.into_iter().enumerate() {
@@ -188,7 +197,7 @@ impl Scene {
                         color,
                     };
                     e.validate(&what)?;
-                    ellipsoids.push(e);
+                    listed.push(e);
                 }
                 GlyphFile::Cone {
                     center,
@@ -233,37 +242,40 @@ impl Scene {
                             "{what}: scale {scale} must be finite and > 0"
                         )));
                     }
-                    let center = DVec3::from_array(center);
-                    if !center.is_finite() {
-                        return Err(Error::Scene(format!("{what}: center is not finite")));
-                    }
-                    ellipsoids.extend(
-                        TensorGrid {
-                            count,
-                            seed,
-                            spacing,
-                            scale,
-                            center,
-                        }
-                        .generate(),
-                    );
+                    let grid = TensorGrid {
+                        count,
+                        seed,
+                        spacing,
+                        scale,
+                        center: DVec3::from_array(center),
+                    };
+                    grid.validate(&what)?;
+                    grids.push(grid);
                 }
                 GlyphFile::TensorField(spec) => {
                     let (glyphs, field_cones, report) = field::load(&spec, base_dir, &what)?;
-                    ellipsoids.extend(glyphs);
+                    listed.extend(glyphs);
                     cones.extend(field_cones);
                     fields.push(report);
                 }
             }
         }
-        Ok(Scene {
+        let scene = Scene {
             camera,
             background,
             size,
-            ellipsoids,
+            listed,
+            grids,
             cones,
             fields,
-        })
+        };
+        if scene.ellipsoid_count() > MAX_GENERATED_GLYPHS {
+            return Err(Error::Scene(format!(
+                "the scene holds {} ellipsoids, more than the limit of {MAX_GENERATED_GLYPHS}",
+                scene.ellipsoid_count()
+            )));
+        }
+        Ok(scene)
     }
 
     /// A scene of `grid` with an automatic camera (used by `bench` for `--counts`).
@@ -272,7 +284,8 @@ impl Scene {
             camera: None,
             background: [0.0; 3],
             size: None,
-            ellipsoids: grid.generate(),
+            listed: Vec::new(),
+            grids: vec![grid],
             cones: Vec::new(),
             fields: Vec::new(),
         }
@@ -285,7 +298,8 @@ impl Scene {
             camera: None,
             background: [0.0; 3],
             size: None,
-            ellipsoids: Vec::new(),
+            listed: Vec::new(),
+            grids: Vec::new(),
             cones: Vec::new(),
             fields: Vec::new(),
         };
@@ -301,12 +315,12 @@ impl Scene {
         what: &str,
     ) -> Result<()> {
         let (glyphs, field_cones, report) = field::load(spec, base_dir, what)?;
-        if self.ellipsoids.len() + glyphs.len() > MAX_GENERATED_GLYPHS {
+        if self.ellipsoid_count() + glyphs.len() > MAX_GENERATED_GLYPHS {
             return Err(Error::Scene(format!(
                 "{what}: the scene would hold more than {MAX_GENERATED_GLYPHS} glyphs"
             )));
         }
-        self.ellipsoids.extend(glyphs);
+        self.listed.extend(glyphs);
         self.cones.extend(field_cones);
         self.fields.push(report);
         Ok(())
@@ -321,10 +335,41 @@ impl Scene {
         s
     }
 
+    /// Number of ellipsoids, listed and generated.
+    pub fn ellipsoid_count(&self) -> usize {
+        self.listed.len() + self.grids.iter().map(|g| g.count).sum::<usize>()
+    }
+
+    /// Every ellipsoid in scene order (the listed ones, then each grid's), generated on the
+    /// fly for grids: a stream, not a vector.
+    pub fn ellipsoids(&self) -> impl Iterator<Item = Ellipsoid> + '_ {
+        self.listed
+            .iter()
+            .copied()
+            .chain(self.grids.iter().flat_map(|g| g.iter()))
+    }
+
+    /// The ellipsoids' centres in the same order, without generating the grids' glyphs.
+    pub fn ellipsoid_centers(&self) -> impl Iterator<Item = DVec3> + '_ {
+        self.listed
+            .iter()
+            .map(|e| e.center)
+            .chain(self.grids.iter().flat_map(|g| g.centers()))
+    }
+
+    /// All ellipsoids in one slice, for the CPU paths that index them (the accuracy tool's
+    /// exact reference, at most a few thousand glyphs): borrowed when nothing is generated.
+    pub fn ellipsoid_vec(&self) -> std::borrow::Cow<'_, [Ellipsoid]> {
+        if self.grids.is_empty() {
+            std::borrow::Cow::Borrowed(&self.listed)
+        } else {
+            std::borrow::Cow::Owned(self.ellipsoids().collect())
+        }
+    }
+
     /// Axis-aligned bounds of all glyphs, `None` for an empty scene.
     pub fn bounds(&self) -> Option<(DVec3, DVec3)> {
-        self.ellipsoids
-            .iter()
+        self.ellipsoids()
             .map(|e| e.bounds())
             .chain(self.cones.iter().map(|c| c.bounds()))
             .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
@@ -374,7 +419,7 @@ mod tests {
     #[test]
     fn parses_the_readme_example() {
         let s = Scene::from_json(ONE).unwrap();
-        assert_eq!(s.ellipsoids.len(), 9);
+        assert_eq!(s.ellipsoid_vec().len(), 9);
         assert_eq!(s.size, Some((64, 48)));
     }
 

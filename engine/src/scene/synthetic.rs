@@ -44,8 +44,81 @@ pub fn grid_dims(count: usize) -> [usize; 3] {
 }
 
 impl TensorGrid {
+    /// All glyphs in one vector (small grids, tests). Large scenes stream [`iter`](Self::iter).
     pub fn generate(&self) -> Vec<Ellipsoid> {
+        self.iter().collect()
+    }
+
+    /// The glyphs one after another, made as they are asked for: the host never holds the
+    /// whole grid (20 M glyphs would be 2.7 GB as f64 ellipsoids).
+    pub fn iter(&self) -> impl Iterator<Item = Ellipsoid> + '_ {
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(self.seed);
+        let layout = self.layout();
+        (0..self.count).map(move |n| {
+            let center = self.center_in(layout, n);
+            // Pick a tissue by its weight, jitter each eigenvalue by ±15 %, keep them sorted.
+            let mut pick: f64 = rng.random();
+            let mut base = TISSUES[0].0;
+            for (l, w) in TISSUES {
+                base = l;
+                if pick < w {
+                    break;
+                }
+                pick -= w;
+            }
+            let mut l = base.map(|x| x * rng.random_range(0.85..1.15));
+            l.sort_by(|a, b| b.total_cmp(a));
+            // Uniform random rotation (Shoemake): a unit quaternion from three uniforms.
+            let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
+            let tau = std::f64::consts::TAU;
+            let q = DQuat::from_xyzw(
+                (1.0 - u1).sqrt() * (tau * u2).sin(),
+                (1.0 - u1).sqrt() * (tau * u2).cos(),
+                u1.sqrt() * (tau * u3).sin(),
+                u1.sqrt() * (tau * u3).cos(),
+            );
+            let m = DMat3::from_quat(q);
+            let r = 0.5 * self.spacing * self.scale / l[0];
+            Ellipsoid {
+                center,
+                axes: [m.x_axis, m.y_axis, m.z_axis],
+                radii: DVec3::new(l[0] * r, l[1] * r, l[2] * r),
+                color: direction_color(m.x_axis, fractional_anisotropy(l)),
+            }
+        })
+    }
+
+    /// Checks that every glyph the grid makes is in range (README, "Limits") without making
+    /// them: its corner centres and its glyph size (`count`, `spacing` and `scale` themselves
+    /// are checked by the scene parser).
+    pub fn validate(&self, what: &str) -> crate::error::Result<()> {
+        use super::glyph::{check_coordinates, check_size};
+        check_coordinates(what, "center", self.center)?;
+        check_coordinates(what, "first glyph centre", self.center_of(0))?;
+        check_coordinates(what, "last glyph centre", self.center_of(self.count - 1))?;
+        let (dims, _) = self.layout();
+        let far = self.center_of(dims[0] * dims[1] * dims[2] - 1);
+        check_coordinates(what, "grid corner", far)?;
+        check_size(
+            what,
+            "glyph size (scale · spacing / 2)",
+            0.5 * self.spacing * self.scale,
+        )
+    }
+
+    /// Centre of glyph `n` (x fastest), without making the glyph.
+    pub fn center_of(&self, n: usize) -> DVec3 {
+        self.center_in(self.layout(), n)
+    }
+
+    /// The centres in glyph order, without making the glyphs.
+    pub fn centers(&self) -> impl Iterator<Item = DVec3> + '_ {
+        let layout = self.layout();
+        (0..self.count).map(move |n| self.center_in(layout, n))
+    }
+
+    /// Grid dimensions and the offset of the first centre from `center`.
+    fn layout(&self) -> ([usize; 3], DVec3) {
         let dims = grid_dims(self.count);
         let offset = DVec3::new(
             (dims[0] - 1) as f64,
@@ -53,46 +126,16 @@ impl TensorGrid {
             (dims[2] - 1) as f64,
         ) * 0.5
             * self.spacing;
-        (0..self.count)
-            .map(|n| {
-                let (i, j, k) = (
-                    n % dims[0],
-                    (n / dims[0]) % dims[1],
-                    n / (dims[0] * dims[1]),
-                );
-                let center =
-                    self.center - offset + DVec3::new(i as f64, j as f64, k as f64) * self.spacing;
-                // Pick a tissue by its weight, jitter each eigenvalue by ±15 %, keep them sorted.
-                let mut pick: f64 = rng.random();
-                let mut base = TISSUES[0].0;
-                for (l, w) in TISSUES {
-                    base = l;
-                    if pick < w {
-                        break;
-                    }
-                    pick -= w;
-                }
-                let mut l = base.map(|x| x * rng.random_range(0.85..1.15));
-                l.sort_by(|a, b| b.total_cmp(a));
-                // Uniform random rotation (Shoemake): a unit quaternion from three uniforms.
-                let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
-                let tau = std::f64::consts::TAU;
-                let q = DQuat::from_xyzw(
-                    (1.0 - u1).sqrt() * (tau * u2).sin(),
-                    (1.0 - u1).sqrt() * (tau * u2).cos(),
-                    u1.sqrt() * (tau * u3).sin(),
-                    u1.sqrt() * (tau * u3).cos(),
-                );
-                let m = DMat3::from_quat(q);
-                let r = 0.5 * self.spacing * self.scale / l[0];
-                Ellipsoid {
-                    center,
-                    axes: [m.x_axis, m.y_axis, m.z_axis],
-                    radii: DVec3::new(l[0] * r, l[1] * r, l[2] * r),
-                    color: direction_color(m.x_axis, fractional_anisotropy(l)),
-                }
-            })
-            .collect()
+        (dims, offset)
+    }
+
+    fn center_in(&self, (dims, offset): ([usize; 3], DVec3), n: usize) -> DVec3 {
+        let (i, j, k) = (
+            n % dims[0],
+            (n / dims[0]) % dims[1],
+            n / (dims[0] * dims[1]),
+        );
+        self.center - offset + DVec3::new(i as f64, j as f64, k as f64) * self.spacing
     }
 }
 
@@ -126,6 +169,9 @@ mod tests {
             assert!(e.radii.x >= e.radii.y && e.radii.y >= e.radii.z);
             assert!((e.radii.x - 0.45).abs() < 1e-12);
         }
+        let centers: Vec<DVec3> = g.centers().collect();
+        assert_eq!(centers, a.iter().map(|e| e.center).collect::<Vec<_>>());
+        assert_eq!(g.center_of(123), a[123].center);
         let other = TensorGrid { seed: 4, ..g }.generate();
         assert_ne!(a, other);
     }

@@ -38,6 +38,10 @@ pub struct DeviceInfo {
     pub api: String,
     #[serde(skip)]
     pub max_image_dimension: u32,
+    /// The largest single memory allocation the device allows (maxMemoryAllocationSize,
+    /// at most the largest heap): bigger buffers are refused before asking the driver.
+    #[serde(skip)]
+    pub max_allocation_bytes: u64,
     #[serde(skip)]
     pub timestamp_period_ns: f32,
     #[serde(skip)]
@@ -52,6 +56,14 @@ pub struct DeviceInfo {
     /// (`--cull occlusion`) needs. Optional.
     #[serde(skip)]
     pub occlusion_culling: bool,
+}
+
+impl DeviceInfo {
+    /// Whether the device's memory is the host's (a CPU driver such as lavapipe, an
+    /// integrated GPU): then data the GPU reads is written in place, without a staging copy.
+    pub fn unified_memory(&self) -> bool {
+        matches!(self.kind.as_str(), "cpu" | "integrated")
+    }
 }
 
 /// The Vulkan instance, the chosen device, its one queue and the memory allocator.
@@ -417,10 +429,25 @@ impl Drop for Context {
 
 fn describe(instance: &ash::Instance, physical: vk::PhysicalDevice) -> Candidate {
     let mut driver = vk::PhysicalDeviceDriverProperties::default();
-    let mut props2 = vk::PhysicalDeviceProperties2::default().push_next(&mut driver);
+    let mut maintenance3 = vk::PhysicalDeviceMaintenance3Properties::default();
+    let mut props2 = vk::PhysicalDeviceProperties2::default()
+        .push_next(&mut driver)
+        .push_next(&mut maintenance3);
     // SAFETY: query into structs alive for the call.
     unsafe { instance.get_physical_device_properties2(physical, &mut props2) };
     let props = props2.properties;
+    // SAFETY: query on a valid physical device.
+    let memory = unsafe { instance.get_physical_device_memory_properties(physical) };
+    let largest_heap = memory
+        .memory_heaps_as_slice()
+        .iter()
+        .map(|h| h.size)
+        .max()
+        .unwrap_or(0);
+    let max_allocation_bytes = match maintenance3.max_memory_allocation_size {
+        0 => largest_heap,
+        m => m.min(largest_heap),
+    };
     let name = props
         .device_name_as_c_str()
         .map(|s| s.to_string_lossy().into_owned())
@@ -468,6 +495,7 @@ fn describe(instance: &ash::Instance, physical: vk::PhysicalDevice) -> Candidate
                 vk::api_version_patch(api)
             ),
             max_image_dimension: props.limits.max_image_dimension2_d,
+            max_allocation_bytes,
             timestamp_period_ns: props.limits.timestamp_period,
             timestamp_valid_bits: chosen.map(|(_, f)| f.timestamp_valid_bits).unwrap_or(0),
             pipeline_statistics: false,

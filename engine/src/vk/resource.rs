@@ -27,7 +27,19 @@ impl Buffer {
         location: MemoryLocation,
     ) -> Result<Self> {
         if size == 0 {
-            return Err(Error::Usage(format!("buffer {name}: size 0")));
+            return Err(Error::Internal(format!("buffer {name}: size 0")));
+        }
+        // Asked of the driver, a larger allocation is invalid usage; refused here, it is a
+        // clear out-of-memory error naming the buffer.
+        if size > ctx.info.max_allocation_bytes {
+            return Err(Error::Allocation {
+                what: format!("buffer {name} ({size} bytes)"),
+                message: format!(
+                    "larger than the device's largest allocation ({} bytes); use a smaller \
+                     scene or image",
+                    ctx.info.max_allocation_bytes
+                ),
+            });
         }
         let info = vk::BufferCreateInfo::default()
             .size(size)
@@ -90,11 +102,11 @@ impl Buffer {
             .allocation
             .as_mut()
             .and_then(|a| a.mapped_slice_mut())
-            .ok_or_else(|| Error::Usage("buffer is not host-visible".into()))?;
+            .ok_or_else(|| Error::Internal("buffer is not host-visible".into()))?;
         let end = offset
             .checked_add(data.len())
             .filter(|&e| e <= slice.len())
-            .ok_or_else(|| Error::Usage("write past the end of a buffer".into()))?;
+            .ok_or_else(|| Error::Internal("write past the end of a buffer".into()))?;
         slice[offset..end].copy_from_slice(data);
         Ok(())
     }
@@ -108,12 +120,22 @@ impl Buffer {
         unsafe { self.ctx.device.get_buffer_device_address(&info) }
     }
 
+    /// The mapped bytes of a host-visible buffer, to fill in place.
+    pub fn mapped_mut(&mut self) -> Result<&mut [u8]> {
+        let size = self.size as usize;
+        self.allocation
+            .as_mut()
+            .and_then(|a| a.mapped_slice_mut())
+            .map(|s| &mut s[..size])
+            .ok_or_else(|| Error::Internal("buffer is not host-visible".into()))
+    }
+
     pub fn read(&self) -> Result<&[u8]> {
         self.allocation
             .as_ref()
             .and_then(|a| a.mapped_slice())
             .map(|s| &s[..self.size as usize])
-            .ok_or_else(|| Error::Usage("buffer is not host-visible".into()))
+            .ok_or_else(|| Error::Internal("buffer is not host-visible".into()))
     }
 }
 
@@ -173,6 +195,16 @@ impl Image {
         };
         // SAFETY: requirements of the image just made.
         let requirements = unsafe { ctx.device.get_image_memory_requirements(raw) };
+        if requirements.size > ctx.info.max_allocation_bytes {
+            return Err(Error::Allocation {
+                what: format!("image {name} ({} bytes)", requirements.size),
+                message: format!(
+                    "larger than the device's largest allocation ({} bytes); use a smaller \
+                     image",
+                    ctx.info.max_allocation_bytes
+                ),
+            });
+        }
         let allocation = ctx
             .allocator()
             .allocate(&AllocationCreateDesc {

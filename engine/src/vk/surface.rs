@@ -28,10 +28,11 @@ const ACQUIRE_TIMEOUT_NS: u64 = 5_000_000_000;
 pub fn instance_extensions(display: &impl HasDisplayHandle) -> Result<Vec<CString>> {
     let handle = display
         .display_handle()
-        .map_err(|e| Error::Usage(format!("the window system gave no display handle: {e}")))?
+        .map_err(|e| Error::Environment(format!("the window system gave no display handle: {e}")))?
         .as_raw();
-    let names = ash_window::enumerate_required_extensions(handle)
-        .map_err(|_| Error::Usage("this window system has no Vulkan surface extension".into()))?;
+    let names = ash_window::enumerate_required_extensions(handle).map_err(|_| {
+        Error::Environment("this window system has no Vulkan surface extension".into())
+    })?;
     Ok(names
         .iter()
         // SAFETY: ash-window returns pointers to static NUL-terminated extension names.
@@ -146,11 +147,15 @@ impl Surface {
     {
         let display = window
             .display_handle()
-            .map_err(|e| Error::Usage(format!("the window system gave no display handle: {e}")))?
+            .map_err(|e| {
+                Error::Environment(format!("the window system gave no display handle: {e}"))
+            })?
             .as_raw();
         let handle = window
             .window_handle()
-            .map_err(|e| Error::Usage(format!("the window system gave no window handle: {e}")))?
+            .map_err(|e| {
+                Error::Environment(format!("the window system gave no window handle: {e}"))
+            })?
             .as_raw();
         // SAFETY: loads the same system loader the context uses (a second reference to it); the
         // surface extension functions are then looked up through the context's instance.
@@ -503,10 +508,12 @@ impl Swapchain {
         match result {
             Ok((index, suboptimal)) => Ok(Acquired::Image { index, suboptimal }),
             Err(vk::Result::ERROR_OUT_OF_DATE_KHR) => Ok(Acquired::OutOfDate),
-            Err(vk::Result::TIMEOUT) | Err(vk::Result::NOT_READY) => Err(Error::Usage(format!(
-                "the swapchain gave no image within {} s",
-                ACQUIRE_TIMEOUT_NS / 1_000_000_000
-            ))),
+            Err(vk::Result::TIMEOUT) | Err(vk::Result::NOT_READY) => {
+                Err(Error::Environment(format!(
+                    "the swapchain gave no image within {} s",
+                    ACQUIRE_TIMEOUT_NS / 1_000_000_000
+                )))
+            }
             Err(e) => Err(Error::vk("vkAcquireNextImageKHR", e)),
         }
     }

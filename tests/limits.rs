@@ -1,0 +1,412 @@
+//! Issue 16's findings, one test each: every numeric input has a range checked before anything
+//! is allocated (exit status 2 for arguments, 1 for files), outputs appear whole or not at all,
+//! gzip inputs are verified to their trailer, baselines that cannot gate are refused, and the
+//! device's out-of-memory is a clear error that leaks nothing.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../target/test-output/limits"
+    ))
+    .join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn text(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned() + &String::from_utf8_lossy(&o.stdout)
+}
+
+/// A clean failure with exactly `code`, no panic and no Rust debug text, `needle` in the message.
+fn fails(o: &Output, code: i32, needle: &str) {
+    let t = text(o);
+    assert_eq!(o.status.code(), Some(code), "exit status: {t}");
+    assert!(!t.contains("panicked"), "panic: {t}");
+    assert!(
+        !t.contains("Error {") && !t.contains("Io("),
+        "debug text: {t}"
+    );
+    assert!(t.contains(needle), "expected {needle:?} in: {t}");
+}
+
+fn bench(args: &[&str]) -> Output {
+    let out = dir("bench-args");
+    bin()
+        .arg("bench")
+        .args(args)
+        .args(["--frames", "1", "--quiet", "--size", "16x16", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap()
+}
+
+/// Finding 1: `--counts` beyond the scene limit is refused before any glyph is made (these
+/// runs allocated 7.2 GB, grew past 10 GB, aborted, or panicked).
+#[test]
+fn bench_counts_beyond_the_scene_limit() {
+    for n in ["20000001", "30000000", "1000000000", "18446744073709551615"] {
+        let o = bench(&["--methods", "boxes", "--counts", n]);
+        fails(&o, 2, "1..=20000000");
+    }
+    fails(
+        &bench(&["--methods", "boxes", "--counts", "0"]),
+        2,
+        "--counts 0",
+    );
+    // Malformed numbers: exit 2, like every other malformed argument.
+    let o = bench(&["--counts", "abc"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    fails(&bench(&["--counts", "10", "--rounds", "0"]), 2, "--rounds");
+    fails(
+        &bench(&["--counts", "10", "--repeats", "0"]),
+        2,
+        "--repeats",
+    );
+    fails(
+        &bench(&["--counts", "10", "--seconds", "1e300"]),
+        2,
+        "--seconds",
+    );
+    fails(
+        &bench(&["--counts", "10", "--tolerance", "abc"]),
+        2,
+        "--tolerance",
+    );
+    fails(
+        &bench(&["--counts", "10", "--methods", "sdf:lod=99999999999"]),
+        2,
+        "lod=PIXELS (0..=1000000)",
+    );
+}
+
+/// Finding 6: the accuracy tool's `--truth` and frame count are arguments too (exit 2).
+#[test]
+fn accuracy_arguments_exit_2() {
+    let d = dir("accuracy-args");
+    let scene = d.join("s.json");
+    std::fs::write(
+        &scene,
+        r#"{"glyphs": [{"type": "tensor_grid", "count": 2}]}"#,
+    )
+    .unwrap();
+    let run = |extra: &[&str]| {
+        bin()
+            .arg("accuracy")
+            .arg(&scene)
+            .args(["--size", "16x16", "--out"])
+            .arg(d.join("out"))
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    fails(&run(&["--truth", "bogus"]), 2, "--truth");
+    let o = run(&["--timing-frames", "0"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+}
+
+fn info(scene: &str, d: &Path, name: &str) -> Output {
+    let p = d.join(format!("{name}.json"));
+    std::fs::write(&p, scene).unwrap();
+    bin().arg("info").arg(&p).output().unwrap()
+}
+
+/// Finding 5: numbers finite in f64 but far out of range are errors naming the field, not an
+/// all-background image or null bounds.
+#[test]
+fn out_of_range_numbers_are_named() {
+    let d = dir("ranges");
+    let ell = |center: &str, radii: &str| {
+        format!(
+            r#"{{"glyphs": [{{"type": "ellipsoid", "center": {center}, "axes": [[1,0,0],[0,1,0],[0,0,1]], "radii": {radii}}}]}}"#
+        )
+    };
+    let cases = [
+        ("radii", ell("[0,0,0]", "[1e308, 1, 1]"), "largest radius"),
+        ("center", ell("[1e38, 0, 0]", "[1, 1, 1]"), "center"),
+        ("tiny", ell("[0,0,0]", "[1e-300, 1e-300, 1e-300]"), "largest radius"),
+        (
+            "spacing",
+            r#"{"glyphs": [{"type": "tensor_grid", "count": 8, "spacing": 1e308}]}"#.into(),
+            "glyphs[0]",
+        ),
+        (
+            "grid_center",
+            r#"{"glyphs": [{"type": "tensor_grid", "count": 8, "center": [0, 1e12, 0]}]}"#.into(),
+            "center",
+        ),
+        (
+            "grid_scale",
+            r#"{"glyphs": [{"type": "tensor_grid", "count": 8, "scale": 1e300}]}"#.into(),
+            "glyph size",
+        ),
+        (
+            "cone",
+            r#"{"glyphs": [{"type": "cone", "center": [0,0,0], "axes": [[1,0,0],[0,1,0],[0,0,1]], "half_angle_deg": 20, "half_size": 1e300}]}"#.into(),
+            "half_size",
+        ),
+        (
+            "camera",
+            r#"{"camera": {"eye": [1e300, 0, 0], "target": [0, 0, 0]}, "glyphs": []}"#.into(),
+            "camera",
+        ),
+        (
+            "total",
+            r#"{"glyphs": [{"type": "tensor_grid", "count": 15000000}, {"type": "tensor_grid", "count": 15000000}]}"#.into(),
+            "more than the limit",
+        ),
+    ];
+    for (name, scene, needle) in cases {
+        let o = info(&scene, &d, name);
+        fails(&o, 1, needle);
+        assert!(
+            text(&o).contains("out of range") || name == "total" || name == "camera",
+            "{name}: {}",
+            text(&o)
+        );
+    }
+    // The largest scene still in range is described, with finite bounds, without being made.
+    let o = info(
+        r#"{"glyphs": [{"type": "tensor_grid", "count": 20000000, "spacing": 10}]}"#,
+        &d,
+        "largest",
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["glyphs"], 20_000_000);
+    assert!(v["bounds"][1][0].as_f64().unwrap() > 1000.0, "{v}");
+}
+
+/// Finding 6: a UTF-8 byte-order mark (Windows editors) is skipped, in scenes and gradient
+/// tables; a b-value far out of range is blamed on the b-value file.
+#[test]
+fn byte_order_marks_and_b_values() {
+    let d = dir("bom");
+    let o = info(
+        "\u{feff}{\"glyphs\": [{\"type\": \"tensor_grid\", \"count\": 3}]}",
+        &d,
+        "scene",
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let dwi = data.join("dipy/small_64D.nii");
+    let bval = std::fs::read_to_string(data.join("dipy/small_64D.bval")).unwrap();
+    let bvec = data.join("dipy/small_64D.bvec");
+    let fit = |bval_text: String, name: &str| {
+        let p = d.join(format!("{name}.bval"));
+        std::fs::write(&p, bval_text).unwrap();
+        bin()
+            .arg("fit")
+            .arg("--dwi")
+            .arg(&dwi)
+            .arg("--bval")
+            .arg(&p)
+            .arg("--bvec")
+            .arg(&bvec)
+            .arg("--out-prefix")
+            .arg(d.join(name))
+            .output()
+            .unwrap()
+    };
+    let o = fit(format!("\u{feff}{bval}"), "bom");
+    assert!(o.status.success(), "{}", text(&o));
+    let mut huge: Vec<String> = bval.split_whitespace().map(String::from).collect();
+    huge[1] = "1e308".into();
+    let o = fit(huge.join(" "), "huge");
+    fails(&o, 1, "huge.bval: volume 1: b-value 1e308 is out of range");
+}
+
+/// Finding 6: a truncated DWI says "truncated", in words, wherever it is cut.
+#[test]
+fn truncated_images_say_so() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let d = dir("truncated");
+    let full = std::fs::read(data.join("dipy/small_64D.nii")).unwrap();
+    for cut in [200, 348, 400, full.len() / 2, full.len() - 1] {
+        let p = d.join(format!("cut{cut}.nii"));
+        std::fs::write(&p, &full[..cut]).unwrap();
+        let o = bin()
+            .arg("fit")
+            .arg("--dwi")
+            .arg(&p)
+            .arg("--bval")
+            .arg(data.join("dipy/small_64D.bval"))
+            .arg("--bvec")
+            .arg(data.join("dipy/small_64D.bvec"))
+            .arg("--out-prefix")
+            .arg(d.join("o"))
+            .output()
+            .unwrap();
+        fails(&o, 1, "truncated");
+    }
+}
+
+/// Finding 3: every single-bit flip of a real `.nii.gz` is refused (188 of 200 used to load
+/// with changed voxel values), by both readers (`render`'s and `fit`'s share one).
+#[test]
+fn corrupt_gzip_is_refused() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let d = dir("gzip");
+    let good = std::fs::read(data.join("fury-dmri/slice_evals.nii.gz")).unwrap();
+    let evecs = data.join("fury-dmri/slice_evecs.nii.gz");
+    let scene = |evals: &Path| {
+        format!(
+            r#"{{"glyphs": [{{"type": "tensor_field", "evals": {:?}, "evecs": {:?}}}]}}"#,
+            evals.display().to_string(),
+            evecs.display().to_string()
+        )
+    };
+    let intact = d.join("intact.nii.gz");
+    std::fs::write(&intact, &good).unwrap();
+    assert!(info(&scene(&intact), &d, "intact").status.success());
+    // 200 flips spread over the whole file: header, deflate data and the 8-byte trailer.
+    let mut refused = 0;
+    let positions: Vec<usize> = (0..200)
+        .map(|k| {
+            if k < 8 {
+                good.len() - 8 + k // every trailer byte
+            } else {
+                10 + (k * 7919) % (good.len() - 18)
+            }
+        })
+        .collect();
+    for (k, &i) in positions.iter().enumerate() {
+        let mut bad = good.clone();
+        bad[i] ^= 1 << (k % 8);
+        let p = d.join("flipped.nii.gz");
+        std::fs::write(&p, &bad).unwrap();
+        let o = info(&scene(&p), &d, "flipped");
+        let t = text(&o);
+        assert!(!t.contains("panicked"), "byte {i}: {t}");
+        if !o.status.success() {
+            refused += 1;
+        } else {
+            panic!("byte {i} bit {}: a corrupt file loaded: {t}", k % 8);
+        }
+    }
+    assert_eq!(refused, 200);
+}
+
+/// Finding 2: outputs appear whole or not at all. On a full filesystem (a 64 KiB tmpfs, where
+/// this machine lets the test mount one) `render` and `bench` fail with a clear error and leave
+/// no partial file; elsewhere the same promise is checked with an output directory that
+/// refuses new files.
+#[test]
+fn a_full_disk_leaves_no_partial_output() {
+    let d = dir("fulldisk");
+    let mnt = d.join("mnt");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=64k", "tmpfs"])
+        .arg(&mnt)
+        .output()
+        .is_ok_and(|o| o.status.success());
+    let scene = d.join("s.json");
+    std::fs::write(
+        &scene,
+        r#"{"glyphs": [{"type": "tensor_grid", "count": 27}]}"#,
+    )
+    .unwrap();
+    if mounted {
+        // A PNG of 512x512 noise-free glyphs is larger than the 64 KiB left.
+        std::fs::write(mnt.join("filler"), vec![0u8; 60 * 1024]).unwrap_or(());
+        let png = mnt.join("out.png");
+        let o = bin()
+            .arg("render")
+            .arg(&scene)
+            .args(["--size", "512x512", "--out"])
+            .arg(&png)
+            .output()
+            .unwrap();
+        let listing: Vec<String> = std::fs::read_dir(&mnt)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        let _ = Command::new("umount").arg(&mnt).status();
+        fails(&o, 1, "out.png");
+        assert_eq!(listing, ["filler"], "a partial output remained");
+    } else {
+        eprintln!("NOTE: cannot mount a tmpfs here; checking with a read-only directory instead");
+    }
+    // Read-only directory: the temporary file cannot be made, nothing appears.
+    let ro = d.join("ro");
+    std::fs::create_dir_all(&ro).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o555)).unwrap();
+    let o = bin()
+        .arg("render")
+        .arg(&scene)
+        .args(["--size", "32x32", "--out"])
+        .arg(ro.join("x.png"))
+        .output()
+        .unwrap();
+    std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o755)).unwrap();
+    // Root may write into read-only directories: then the render simply succeeds, whole.
+    if o.status.success() {
+        assert!(std::fs::read(ro.join("x.png"))
+            .unwrap()
+            .starts_with(b"\x89PNG"));
+    } else {
+        fails(&o, 1, "x.png");
+    }
+    let left: Vec<_> = std::fs::read_dir(&ro)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .filter(|n| n.to_string_lossy().contains("-tmp-"))
+        .collect();
+    assert!(left.is_empty(), "temporary files remained: {left:?}");
+}
+
+/// Faults: a buffer beyond what the device can allocate is a clear error naming it, leaks
+/// nothing (the validation layer reports objects alive at device destruction) and leaves the
+/// device usable.
+#[test]
+fn device_out_of_memory_is_clear_and_leaks_nothing() {
+    use glyphmarch::vk::Buffer;
+    let ctx = common::context();
+    let too_big = ctx.info.max_allocation_bytes + 4096;
+    let err = Buffer::new(
+        &ctx,
+        "too big",
+        too_big,
+        ash::vk::BufferUsageFlags::STORAGE_BUFFER,
+        gpu_allocator::MemoryLocation::GpuOnly,
+    )
+    .err()
+    .expect("a buffer beyond the largest allocation must fail");
+    let msg = err.to_string();
+    assert!(msg.contains("too big"), "{msg}");
+    assert!(
+        matches!(
+            err,
+            glyphmarch::Error::Allocation { .. } | glyphmarch::Error::OutOfMemory { .. }
+        ),
+        "{err:?}"
+    );
+    // Still usable afterwards.
+    let ok = Buffer::new(
+        &ctx,
+        "small",
+        1024,
+        ash::vk::BufferUsageFlags::STORAGE_BUFFER,
+        gpu_allocator::MemoryLocation::GpuOnly,
+    );
+    assert!(ok.is_ok());
+    drop(ok);
+    common::assert_clean(&ctx);
+}
