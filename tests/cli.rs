@@ -125,8 +125,12 @@ fn impossible_sizes() {
     let text = GOOD.replace("[64, 64]", "[0, 64]");
     assert_fails_with(&render(&text, "size_zero_scene", &[]), "size");
     assert_fails_with(
-        &render(GOOD, "size_huge", &["--size", "100000x64"]),
+        &render(GOOD, "size_huge", &["--size", "20000x64"]),
         "exceeds the device limit",
+    );
+    assert_fails_with(
+        &render(GOOD, "size_absurd", &["--size", "100000x64"]),
+        "at most 65536",
     );
 }
 

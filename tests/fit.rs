@@ -619,7 +619,7 @@ fn bad_inputs_fail_clearly() {
     let garbage = text("garbage.nii", "not a nifti");
     assert_fails_with(
         &fit_cmd(&garbage, &bval, &bvec, &prefix, &[]),
-        "not a readable NIfTI-1 image",
+        "not a NIfTI-1 image",
     );
 }
 

@@ -477,3 +477,58 @@ fn without_a_display_the_command_says_so() {
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+/// The display going away mid-run (the X server killed, the surface lost with it) ends the
+/// viewer promptly with exit status 1 and a message saying so, never a panic or a hang.
+#[test]
+fn losing_the_display_mid_run_exits_1() {
+    let mut x = Xvfb::start();
+    let dir = out_dir("lostdisplay");
+    let scene = grid_scene(&dir);
+    let mut child = x
+        .command()
+        .arg("view")
+        .arg(&scene)
+        .args(["--size", "160x120", "--frames", "100000000", "--validation"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the window is presenting (its first swapchain line), then kill the server.
+    let mut stderr = BufReader::new(child.stderr.take().unwrap());
+    let mut seen = String::new();
+    let mut line = String::new();
+    while stderr.read_line(&mut line).unwrap_or(0) > 0 {
+        seen.push_str(&line);
+        if line.starts_with("swapchain:") {
+            break;
+        }
+        line.clear();
+    }
+    assert!(
+        seen.contains("swapchain:"),
+        "the viewer never presented: {seen}"
+    );
+    let _ = x.child.kill();
+    let _ = x.child.wait();
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if start.elapsed() > RUN_TIMEOUT {
+            let _ = child.kill();
+            panic!("the viewer hung after its display went away: {seen}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut rest = String::new();
+    let _ = std::io::Read::read_to_string(&mut stderr, &mut rest);
+    seen.push_str(&rest);
+    assert_eq!(status.code(), Some(1), "{seen}");
+    assert!(!seen.contains("panicked"), "{seen}");
+    assert!(
+        seen.contains("broken") || seen.contains("error:"),
+        "no message about the lost display: {seen}"
+    );
+}

@@ -470,6 +470,11 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
     if w == 0 || h == 0 {
         return Err(format!("size {s:?}: both sides must be at least 1"));
     }
+    // The device's own limit (maxImageDimension2D, 16384 on lavapipe) is checked once it is
+    // open; this bound only keeps absurd numbers from getting that far.
+    if w > 65_536 || h > 65_536 {
+        return Err(format!("size {s:?}: each side must be at most 65536"));
+    }
     Ok((w, h))
 }
 

@@ -173,7 +173,7 @@ mod tests {
         let p = dir.join("bad.nii");
         std::fs::write(&p, b"not a nifti file").unwrap();
         let e = read(&p).unwrap_err().to_string();
-        assert!(e.contains("not a readable NIfTI-1 image"), "{e}");
+        assert!(e.contains("not a NIfTI-1 image"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

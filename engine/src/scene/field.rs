@@ -517,6 +517,15 @@ pub fn read_nifti(path: &Path) -> Result<Volume> {
     }
     // gzip read to its trailer (CRC-32 and length) first: the reader below stops early.
     crate::files::gzip::verify_nifti(path)?;
+    let len = std::fs::metadata(path)
+        .map_err(|e| Error::io(path, e))?
+        .len();
+    if len < 348 && !crate::files::gzip::is_gzip(path) {
+        return Err(err(format!(
+            "truncated or not a NIfTI-1 image: {len} bytes, less than the 348 of a NIfTI-1 \
+             header"
+        )));
+    }
     let header = NiftiHeader::from_file(path).map_err(|e| nifti_err(path, e))?;
     if header.sizeof_hdr != 348 {
         return Err(err(format!(
