@@ -2,6 +2,7 @@
 // Box proxy of one uncertainty cone: the cube of half-size s that clips the double cone,
 // oriented with the glyph frame (local y = cone axis). Same outputs as ellipsoid_box.vert, so
 // the fragment side shares common/box_ray.glsl.
+#include "common/config.glsl"
 #include "common/frame.glsl"
 #include "common/glyph.glsl"
 
@@ -21,8 +22,6 @@ layout(location = 5) flat out uint v_inside;
 layout(location = 6) flat out mat3 v_to_world;
 #endif
 layout(location = 9) flat out vec2 v_cone;  // cos θ, sin θ
-
-const float BOX_MARGIN = 1.02;
 
 void main() {
     mat3 R = rotation_matrix(unpack_rotation(in_rotation));

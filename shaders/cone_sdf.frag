@@ -11,7 +11,8 @@
 #include "common/shading.glsl"
 #include "common/box_ray.glsl"
 
-layout(constant_id = 0) const uint MAX_STEPS = 128u;
+// Defaults only: the engine always sets these (render/mod.rs, CONE_SHADER).
+layout(constant_id = 0) const uint MAX_STEPS = 160u;
 layout(constant_id = 1) const float HIT_EPS = 1e-4;   // in units of min(s, s·tan θ)
 
 layout(location = 9) flat in vec2 v_cone;  // cos θ, sin θ

@@ -2,6 +2,7 @@
 // Box proxy of one ellipsoid: 8 corners (index buffer of 12 triangles), oriented and sized to
 // the glyph so few empty pixels are covered. Everything per glyph that the fragment shader
 // needs is computed here once and passed flat, so fragments do no per-glyph set-up.
+#include "common/config.glsl"
 #include "common/glyph.glsl"
 #ifdef LISTED_INSTANCES
 // The raster half of the `splat` hybrid: instance i is glyph list[i] of the records buffer,
@@ -32,10 +33,8 @@ layout(location = 10) flat out float v_size_px;  // largest radius on screen, pi
 layout(location = 6) flat out mat3 v_to_world;  // glyph frame -> world, for debug normals
 #endif
 
-// The box is a little larger than the glyph so the silhouette never touches its edges
-// (box_ray.glsl uses the same margin).
-const float BOX_MARGIN = 1.02;
-
+// The box is BOX_MARGIN (common/config.glsl) larger than the glyph, so the silhouette never
+// touches its edges.
 void main() {
 #ifdef LISTED_INSTANCES
     InstanceRecord record = frame.splat.instances.g[frame.splat.raster.list[gl_InstanceIndex]];

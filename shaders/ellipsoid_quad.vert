@@ -17,6 +17,7 @@
 // the rectangle of their box clipped to the near plane (its corners in front and its edges'
 // crossings), which is the whole screen with the eye inside the box. So do superquadrics
 // (QUAD_BOUNDS_BOX), which are not inside the ellipsoid of their radii.
+#include "common/config.glsl"
 #include "common/glyph.glsl"
 #include "common/frame.glsl"
 #ifdef LISTED_INSTANCES
@@ -45,8 +46,6 @@ layout(location = 10) flat out float v_size_px;
 #ifdef DEBUG_OUTPUTS
 layout(location = 6) flat out mat3 v_to_world;
 #endif
-
-const float BOX_MARGIN = 1.02;
 
 // Rectangle (x0, y0, x1, y1) in NDC of the box {c + R (h ∘ s) : |s|∞ ≤ 1} clipped to view
 // depth ≥ near: the extremes of a convex polytope's projection are at its vertices.

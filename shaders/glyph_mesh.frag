@@ -10,7 +10,7 @@ layout(location = 3) flat in float v_size;
 
 layout(location = 0) out vec4 out_color;
 #ifdef DEBUG_OUTPUTS
-layout(location = 1) out vec4 out_debug;  // world normal, marching steps (none)
+layout(location = 1) out vec4 out_debug;  // see debug_output() (no marching: 0 steps)
 #endif
 
 void main() {

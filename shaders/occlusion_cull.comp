@@ -12,6 +12,7 @@
 // ellipsoid_quad.vert computes them) and its nearest depth; the pyramid level where that
 // rectangle spans at most 3×3 texels gives the farthest depth drawn anywhere under it.
 // Hidden: nearest depth below that farthest depth.
+#include "common/config.glsl"
 #include "common/glyph.glsl"
 #include "common/cull.glsl"
 
@@ -72,7 +73,7 @@ void main() {
         m_v = radii * (Rt * row1);
         m_f = radii * (Rt * f);
     } else {
-        float R = length(radii) * 1.02;
+        float R = length(radii) * BOX_MARGIN;
         m_u = R * row0;
         m_v = R * row1;
         m_f = R * f;

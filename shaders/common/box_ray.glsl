@@ -13,7 +13,7 @@ layout(location = 6) flat in mat3 v_to_world;
 layout(location = 1) out vec4 out_debug;         // see debug_output()
 #endif
 
-const float BOX_MARGIN = 1.02;
+#include "common/config.glsl"
 
 struct BoxRay {
     vec3 dir;       // unit direction, glyph frame

@@ -5,6 +5,7 @@
 // resolve pass share, so both find the same hit for a pixel.
 #extension GL_EXT_buffer_reference : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
+#include "common/config.glsl"
 
 // One 32-byte instance record (engine: scene::glyph::EllipsoidInstance); the rotation words
 // sit at byte 20, so they are read as two uints, not a uvec2.
@@ -135,8 +136,8 @@ float unit_sphere_march(vec3 o, vec3 d, out uint steps) {
     vec3 closest = o + s_closest * d;
     if (dot(closest, closest) > (1.0 + SPLAT_HIT_EPS) * (1.0 + SPLAT_HIT_EPS)) return -1.0;
     vec3 safe_d = mix(d, vec3(1e-30), equal(d, vec3(0.0)));
-    vec3 ta = (vec3(-1.02) - o) / safe_d;
-    vec3 tb = (vec3(1.02) - o) / safe_d;
+    vec3 ta = (vec3(-BOX_MARGIN) - o) / safe_d;
+    vec3 tb = (vec3(BOX_MARGIN) - o) / safe_d;
     vec3 tmin = min(ta, tb);
     float s = max(max(max(tmin.x, tmin.y), tmin.z), 0.0);
     float s_end = s_closest + 2.0 * SPLAT_HIT_EPS / k;
@@ -196,7 +197,7 @@ GlyphRays glyph_rays(Glyph g, vec3 eye) {
 float thin_glyph_hit(GlyphRays r, vec3 dir, out vec3 q, out uint steps) {
     steps = 0u;
     vec3 dl = r.Rt * dir;
-    vec3 half_size = r.radii * 1.02;
+    vec3 half_size = r.radii * BOX_MARGIN;
     vec3 inv = 1.0 / mix(dl, vec3(1e-30), equal(dl, vec3(0.0)));
     vec3 ta = (-half_size - r.e) * inv, tb = (half_size - r.e) * inv;
     vec3 tmin = min(ta, tb), tmax = max(ta, tb);

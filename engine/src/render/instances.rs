@@ -176,12 +176,19 @@ pub fn ellipsoid_attributes(binding: u32, first: u32) -> [vk::VertexInputAttribu
         format,
         offset,
     };
+    // Offsets from the record itself, so the layout has one source.
+    use std::mem::offset_of;
+    type E = EllipsoidInstance;
     [
-        a(0, vk::Format::R32G32B32_SFLOAT, 0),
-        a(1, vk::Format::R32_SFLOAT, 12),
-        a(2, vk::Format::R16G16_UINT, 16),
-        a(3, vk::Format::R32G32_UINT, 20),
-        a(4, vk::Format::R8G8B8A8_UNORM, 28),
+        a(
+            0,
+            vk::Format::R32G32B32_SFLOAT,
+            offset_of!(E, center) as u32,
+        ),
+        a(1, vk::Format::R32_SFLOAT, offset_of!(E, radius) as u32),
+        a(2, vk::Format::R16G16_UINT, offset_of!(E, ratios) as u32),
+        a(3, vk::Format::R32G32_UINT, offset_of!(E, rotation) as u32),
+        a(4, vk::Format::R8G8B8A8_UNORM, offset_of!(E, color) as u32),
     ]
 }
 
@@ -193,12 +200,18 @@ pub fn cone_attributes() -> [vk::VertexInputAttributeDescription; 5] {
         format,
         offset,
     };
+    use std::mem::offset_of;
+    type C = ConeInstance;
     [
-        a(0, vk::Format::R32G32B32_SFLOAT, 0),
-        a(1, vk::Format::R32_SFLOAT, 12),
-        a(2, vk::Format::R32G32_UINT, 16),
-        a(3, vk::Format::R32_SFLOAT, 24),
-        a(4, vk::Format::R8G8B8A8_UNORM, 28),
+        a(
+            0,
+            vk::Format::R32G32B32_SFLOAT,
+            offset_of!(C, center) as u32,
+        ),
+        a(1, vk::Format::R32_SFLOAT, offset_of!(C, half_size) as u32),
+        a(2, vk::Format::R32G32_UINT, offset_of!(C, rotation) as u32),
+        a(3, vk::Format::R32_SFLOAT, offset_of!(C, half_angle) as u32),
+        a(4, vk::Format::R8G8B8A8_UNORM, offset_of!(C, color) as u32),
     ]
 }
 

@@ -16,7 +16,8 @@ use crate::vk::{Buffer, Context, Image};
 
 pub const COLOR_FORMAT: vk::Format = vk::Format::R8G8B8A8_UNORM;
 pub const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
-/// Per-pixel debug output: world normal (xyz) and marching steps (w).
+/// Per-pixel debug output (`debug_output()` in shaders/common/shading.glsl): the world normal
+/// in octahedral encoding (xy), the marching steps (z) and the glyph's size (w).
 pub const DEBUG_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 
 /// Which colour attachments a target (and the pipelines drawing into it) have.
@@ -65,8 +66,9 @@ pub struct RenderedImage {
     pub depth: Vec<f32>,
     /// Near-plane distance the depth is relative to.
     pub near: f64,
-    /// With [`Attachments::ColorAndDebug`]: per pixel the world normal (xyz) and the number of
-    /// marching steps (w) of the surface drawn there; zeros where nothing was drawn.
+    /// With [`Attachments::ColorAndDebug`]: per pixel the surface's world normal in octahedral
+    /// encoding (xy), its marching steps (z) and its glyph's size (w), as [`DEBUG_FORMAT`]
+    /// says; zeros where nothing was drawn.
     pub debug: Option<Vec<[f32; 4]>>,
 }
 

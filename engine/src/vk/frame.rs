@@ -1,8 +1,10 @@
-//! Frames in flight: each slot owns a command buffer, a fence, its queries and a deletion
-//! queue. Beginning a slot waits on its fence, so anything queued for deletion in it, and its
-//! query results, are safe to touch then — nobody else has to ask "is the GPU still using this".
+//! Frames in flight: each slot owns a command buffer, a fence and its queries. Beginning a slot
+//! waits on its fence, so its command buffer and query results are safe to touch then — nobody
+//! else has to ask "is the GPU still using this". There is no per-frame deletion queue: nothing
+//! the engine records is freed while a frame may still use it (per-scene buffers live as long
+//! as their renderer; a resize waits for the device before it replaces the target), so one
+//! would hold nothing.
 
-use std::any::Any;
 use std::sync::Arc;
 
 use ash::vk;
@@ -16,7 +18,6 @@ struct FrameSlot {
     cmd: vk::CommandBuffer,
     fence: vk::Fence,
     queries: FrameQueries,
-    deletion: Vec<Box<dyn Any>>,
     /// Id of the frame last submitted from this slot, if its results are still unread.
     pending: Option<u64>,
 }
@@ -107,7 +108,6 @@ impl FrameRing {
                 cmd,
                 fence,
                 queries,
-                deletion: Vec::new(),
                 pending: None,
             });
         }
@@ -189,11 +189,6 @@ impl FrameRing {
         Ok(id)
     }
 
-    /// Keeps `object` alive until the frame being recorded in the current slot has finished.
-    pub fn defer_drop(&mut self, recording: &Recording, object: Box<dyn Any>) {
-        self.slots[recording.slot].deletion.push(object);
-    }
-
     /// Waits for every frame in flight and returns their measurements in submission order.
     pub fn drain(&mut self) -> Result<Vec<FinishedFrame>> {
         let mut out = Vec::new();
@@ -215,7 +210,6 @@ impl FrameRing {
                 .wait_for_fences(&[slot.fence], true, u64::MAX)
         }
         .vk_call("vkWaitForFences")?;
-        slot.deletion.clear();
         let Some(id) = slot.pending.take() else {
             return Ok(None);
         };
@@ -235,7 +229,6 @@ impl Drop for FrameRing {
                     .device
                     .wait_for_fences(&[slot.fence], true, u64::MAX);
             }
-            slot.deletion.clear();
             // SAFETY: the slot's work is finished; these objects are owned by it.
             unsafe {
                 self.ctx.device.destroy_fence(slot.fence, None);

@@ -20,6 +20,7 @@ macro_rules! embed {
 
 /// Every shader file, by its path under `shaders/`.
 const SOURCES: &[(&str, &str)] = embed!(
+    "common/config.glsl",
     "common/frame.glsl",
     "common/glyph.glsl",
     "common/box_ray.glsl",
