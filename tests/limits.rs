@@ -252,6 +252,27 @@ fn truncated_images_say_so() {
             .unwrap();
         fails(&o, 1, "truncated");
     }
+    // A header that claims gigabytes in a small file is refused as truncated before the
+    // reader reserves memory for it (fuzzing found the reader asking for 100 GB).
+    let mut big = full[..4096].to_vec();
+    for (k, d) in [1000i16, 1000, 1000, 1].into_iter().enumerate() {
+        big[42 + 2 * k..44 + 2 * k].copy_from_slice(&d.to_le_bytes());
+    }
+    let p = d.join("claims-gigabytes.nii");
+    std::fs::write(&p, &big).unwrap();
+    let o = bin()
+        .arg("fit")
+        .arg("--dwi")
+        .arg(&p)
+        .arg("--bval")
+        .arg(data.join("dipy/small_64D.bval"))
+        .arg("--bvec")
+        .arg(data.join("dipy/small_64D.bvec"))
+        .arg("--out-prefix")
+        .arg(d.join("o"))
+        .output()
+        .unwrap();
+    fails(&o, 1, "where the header promises");
 }
 
 /// Finding 3: every single-bit flip of a real `.nii.gz` is refused (188 of 200 used to load

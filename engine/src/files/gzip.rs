@@ -5,7 +5,7 @@
 //! module decodes the whole file once, every member, and fails on any mismatch.
 
 use std::io::{BufReader, Read};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use crate::error::{Error, Result};
 
@@ -23,25 +23,26 @@ pub fn is_gzip(path: &Path) -> bool {
 }
 
 /// Decodes all of `path` (every gzip member) and checks each member's CRC-32 and length.
-/// An error names the file and says what failed: a truncated stream, corrupt deflate data or a
-/// trailer that does not match the data.
-pub fn verify(path: &Path) -> Result<()> {
+/// Returns the decoded length. An error names the file and says what failed: a truncated
+/// stream, corrupt deflate data or a trailer that does not match the data.
+pub fn verify(path: &Path) -> Result<u64> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     verify_reader(BufReader::new(file)).map_err(|e| Error::input(path, e))
 }
 
 /// [`verify`] on bytes already in memory (also what the fuzz targets call).
-pub fn verify_bytes(bytes: &[u8]) -> std::result::Result<(), String> {
+pub fn verify_bytes(bytes: &[u8]) -> std::result::Result<u64, String> {
     verify_reader(bytes)
 }
 
-fn verify_reader(reader: impl std::io::BufRead) -> std::result::Result<(), String> {
+fn verify_reader(reader: impl std::io::BufRead) -> std::result::Result<u64, String> {
     let mut decoder = flate2::bufread::MultiGzDecoder::new(reader);
     let mut buf = vec![0u8; 1 << 16];
+    let mut total = 0u64;
     loop {
         match decoder.read(&mut buf) {
-            Ok(0) => return Ok(()),
-            Ok(_) => {}
+            Ok(0) => return Ok(total),
+            Ok(n) => total += n as u64,
             Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
                 return Err(
                     "corrupt gzip file: truncated (the stream ends before its trailer)".into(),
@@ -57,43 +58,23 @@ fn verify_reader(reader: impl std::io::BufRead) -> std::result::Result<(), Strin
     }
 }
 
-/// The gzip files a NIfTI reader opens for `path`: the file itself when it is gzip, and for an
-/// Analyze-style `.hdr` (or `.hdr.gz`) pair the `.img.gz` beside it, when that is what exists.
-pub fn nifti_members(path: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
+/// The length of what a reader of `path` will see: the decoded length of a gzip file (verified
+/// to its trailer on the way), else the file's size. A reader decides on gzip from the name
+/// (`.gz`), so a compressed file under another name, which would read as garbage, is refused.
+pub fn checked_len(path: &Path) -> Result<u64> {
     if is_gzip(path) {
-        out.push(path.to_path_buf());
-    }
-    let name = path.to_string_lossy();
-    let stem = name
-        .strip_suffix(".hdr.gz")
-        .or_else(|| name.strip_suffix(".hdr"));
-    if let Some(stem) = stem {
-        let img = PathBuf::from(format!("{stem}.img"));
-        let img_gz = PathBuf::from(format!("{stem}.img.gz"));
-        if !img.exists() && img_gz.exists() {
-            out.push(img_gz);
-        } else if img.exists() && is_gzip(&img) {
-            out.push(img);
+        if !path.to_string_lossy().ends_with(".gz") {
+            return Err(Error::input(
+                path,
+                "gzip-compressed, but the name does not end in .gz",
+            ));
         }
+        verify(path)
+    } else {
+        Ok(std::fs::metadata(path)
+            .map_err(|e| Error::io(path, e))?
+            .len())
     }
-    out
-}
-
-/// Verifies every gzip file that reading the NIfTI image at `path` would open. The NIfTI reader
-/// decides on gzip from the name, so a compressed file under another name (it would read as
-/// garbage) is refused here too.
-pub fn verify_nifti(path: &Path) -> Result<()> {
-    if is_gzip(path) && !path.to_string_lossy().ends_with(".gz") {
-        return Err(Error::input(
-            path,
-            "gzip-compressed, but the name does not end in .gz",
-        ));
-    }
-    for p in nifti_members(path) {
-        verify(&p)?;
-    }
-    Ok(())
 }
 
 #[cfg(test)]
@@ -111,11 +92,11 @@ mod tests {
     fn intact_streams_pass_and_every_damaged_trailer_fails() {
         let data: Vec<u8> = (0..20_000u32).map(|i| (i * 7 % 251) as u8).collect();
         let good = gz(&data);
-        assert_eq!(verify_bytes(&good), Ok(()));
+        assert_eq!(verify_bytes(&good), Ok(data.len() as u64));
         // Two members, as `cat a.gz b.gz` makes: both are decoded and checked.
         let mut two = good.clone();
         two.extend_from_slice(&gz(b"second member"));
-        assert_eq!(verify_bytes(&two), Ok(()));
+        assert_eq!(verify_bytes(&two), Ok(data.len() as u64 + 13));
         // Every byte of the 8-byte trailer (CRC-32, ISIZE), flipped: always caught.
         let n = good.len();
         for i in n - 8..n {

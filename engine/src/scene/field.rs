@@ -508,6 +508,22 @@ fn decode<T: DataElement>(
     Ok(T::from_raw_vec(raw, e)?.into_iter().map(to_f64).collect())
 }
 
+/// The `.img` (or `.img.gz`) holding the voxels of an Analyze-style `.hdr` pair, as the NIfTI
+/// reader looks for it; `None` for a single-file `.nii(.gz)`.
+fn nifti_image_file(path: &Path) -> Option<PathBuf> {
+    let name = path.to_string_lossy();
+    let stem = name
+        .strip_suffix(".hdr.gz")
+        .or_else(|| name.strip_suffix(".hdr"))?;
+    let img = PathBuf::from(format!("{stem}.img"));
+    let img_gz = PathBuf::from(format!("{stem}.img.gz"));
+    Some(if !img.exists() && img_gz.exists() {
+        img_gz
+    } else {
+        img
+    })
+}
+
 /// Reads a .nii, .nii.gz or .hdr/.img(.gz) image: f32, f64 or integer data, scaled by
 /// scl_slope/scl_inter when scl_slope is finite and non-zero (the NIfTI rule).
 pub fn read_nifti(path: &Path) -> Result<Volume> {
@@ -515,12 +531,10 @@ pub fn read_nifti(path: &Path) -> Result<Volume> {
     if !path.is_file() {
         return Err(err("file not found".into()));
     }
-    // gzip read to its trailer (CRC-32 and length) first: the reader below stops early.
-    crate::files::gzip::verify_nifti(path)?;
-    let len = std::fs::metadata(path)
-        .map_err(|e| Error::io(path, e))?
-        .len();
-    if len < 348 && !crate::files::gzip::is_gzip(path) {
+    // gzip read to its trailer (CRC-32 and length) first: the reader below stops early. The
+    // lengths then bound what the header may claim, before the reader allocates for it.
+    let len = crate::files::gzip::checked_len(path)?;
+    if len < 348 {
         return Err(err(format!(
             "truncated or not a NIfTI-1 image: {len} bytes, less than the 348 of a NIfTI-1 \
              header"
@@ -596,6 +610,27 @@ pub fn read_nifti(path: &Path) -> Result<Volume> {
         )));
     }
 
+    // The voxels must be there before the reader reserves memory for them: a header that
+    // claims gigabytes in a small file is truncated, not an allocation.
+    let nbytes = values * elem as u64;
+    let data_at = header.vox_offset.max(0.0) as u64;
+    let (data_file, data_len) = match nifti_image_file(path) {
+        None => (path.to_path_buf(), len),
+        Some(img) => {
+            let l = crate::files::gzip::checked_len(&img)?;
+            (img, l)
+        }
+    };
+    if data_len < data_at.saturating_add(nbytes) {
+        return Err(Error::input(
+            &data_file,
+            format!(
+                "truncated: {} bytes of voxel data where the header promises {nbytes} \
+                 (dimensions {raw_dims:?}, {datatype:?})",
+                data_len.saturating_sub(data_at)
+            ),
+        ));
+    }
     let obj = ReaderOptions::new()
         .read_file(path)
         .map_err(|e| nifti_err(path, e))?;
