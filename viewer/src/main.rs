@@ -150,17 +150,17 @@ struct BenchArgs {
     #[arg(long, default_value = glyphmarch::bench::runner::DEFAULT_METHODS)]
     methods: String,
     /// Glyph counts of the generated, seeded tensor grid.
-    #[arg(long, default_value = "100,1000,10000,100000", value_delimiter = ',')]
+    #[arg(long, default_values_t = bench::runner::DEFAULT_COUNTS, value_delimiter = ',')]
     counts: Vec<usize>,
     /// Timed seconds per (method, count) cell; 60 is the paper's protocol.
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = bench::runner::DEFAULT_SECONDS)]
     seconds: f64,
     /// Frames drawn and dropped before each cell's timing starts.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = bench::runner::DEFAULT_WARMUP_FRAMES)]
     warmup_frames: u32,
-    /// Image size WxH.
-    #[arg(long, default_value = "500x500", value_parser = parse_size)]
-    size: (u32, u32),
+    /// Image size WxH (default: 500x500, the paper's).
+    #[arg(long, value_parser = parse_size)]
+    size: Option<(u32, u32)>,
     /// Bench this scene instead of generated grids (then --counts does not apply).
     #[arg(long)]
     scene: Option<PathBuf>,
@@ -172,10 +172,10 @@ struct BenchArgs {
     #[arg(long, default_value = "bench-out")]
     out: PathBuf,
     /// Seed of the generated tensor grids.
-    #[arg(long, default_value_t = 7)]
+    #[arg(long, default_value_t = bench::runner::DEFAULT_SEED)]
     seed: u64,
     /// Slices per cell, run round-robin across methods.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = bench::runner::DEFAULT_ROUNDS)]
     rounds: u32,
     /// Hide the progress bar.
     #[arg(long)]
@@ -247,7 +247,10 @@ impl BenchArgs {
             "--warmup-frames".into(),
             self.warmup_frames.to_string(),
             "--size".into(),
-            format!("{}x{}", self.size.0, self.size.1),
+            {
+                let (w, h) = self.size.unwrap_or(bench::runner::DEFAULT_SIZE);
+                format!("{w}x{h}")
+            },
             "--rounds".into(),
             self.rounds.to_string(),
             "--seed".into(),
@@ -314,6 +317,7 @@ enum Command {
     /// Print what a scene draws as JSON: glyph count, skipped voxels by reason, FA/MD of the
     /// drawn tensor glyphs, world bounds, bytes per glyph.
     Info {
+        /// The scene JSON (or give a tensor field with --evals/--evecs or --tensor).
         #[arg(required_unless_present_any = ["evals", "tensor"])]
         scene: Option<PathBuf>,
         #[command(flatten)]
@@ -321,12 +325,15 @@ enum Command {
     },
     /// Render one frame of a scene to a PNG.
     Render {
+        /// The scene JSON (or give a tensor field with --evals/--evecs or --tensor).
         #[arg(required_unless_present_any = ["evals", "tensor"])]
         scene: Option<PathBuf>,
         #[command(flatten)]
         field: FieldArgs,
+        /// The PNG to write (8-bit RGBA, linear colour).
         #[arg(long)]
         out: PathBuf,
+        /// The method and its settings (poly100, sdf, sdf:steps=32, analytic, splat, …).
         #[arg(long, default_value = "sdf")]
         method: String,
         /// Image size WxH (default: the scene's `size`, else 512x512).
@@ -343,10 +350,12 @@ enum Command {
     /// Keys: 1-5 method (poly100, poly200, poly724, sdf, analytic), c cones, r auto-rotation,
     /// s screenshot, Esc quits. The title shows FPS, GPU ms and the glyph count.
     View {
+        /// The scene JSON (or give a tensor field with --evals/--evecs or --tensor).
         #[arg(required_unless_present_any = ["evals", "tensor"])]
         scene: Option<PathBuf>,
         #[command(flatten)]
         field: FieldArgs,
+        /// The method drawn first (keys 1-5 switch), with its settings.
         #[arg(long, default_value = "sdf")]
         method: String,
         /// Initial window size WxH (default: the scene's `size`, else 512x512).
@@ -378,10 +387,13 @@ enum Command {
         #[command(flatten)]
         device: DeviceArgs,
     },
-    /// The paper's experiment: frame rate per method and glyph count, scene rotating.
-    /// Error against the exact image for each method and setting, with frame time.
+    /// What each method and setting costs and buys: its error against the exact image
+    /// (coverage IoU, missing/extra pixels, depth and normal error) beside its GPU frame time;
+    /// writes accuracy.json, accuracy.csv and pareto.svg.
     Accuracy {
+        /// The scene JSON to measure on (docs/scenes/accuracy_grid.json is the README's).
         scene: PathBuf,
+        /// Output directory for accuracy.json, accuracy.csv and pareto.svg.
         #[arg(long)]
         out: PathBuf,
         /// Methods and SDF settings (`sdf:steps=16:eps=1e-3`, …).
@@ -392,8 +404,8 @@ enum Command {
         size: Option<(u32, u32)>,
         /// Ground truth: `cpu` (f64 ray casting), `analytic` (the exact method on the
         /// device), or `auto` (cpu up to 5000 glyphs).
-        #[arg(long, default_value = "auto")]
-        truth: String,
+        #[arg(long, value_enum, default_value_t = TruthArg::Auto)]
+        truth: TruthArg,
         /// Frames timed per method for gpu_ms_p50.
         #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..=100_000))]
         timing_frames: u32,
@@ -453,6 +465,17 @@ enum Command {
         #[arg(long)]
         out_prefix: PathBuf,
     },
+}
+
+/// `accuracy --truth`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum TruthArg {
+    /// f64 ray casting on the CPU.
+    Cpu,
+    /// The exact method (`analytic`) on the device.
+    Analytic,
+    /// cpu up to 5000 glyphs, analytic beyond.
+    Auto,
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
@@ -599,15 +622,10 @@ fn run(cli: Cli) -> Result<(), Error> {
             timing_frames,
             device,
         } => {
-            let truth = match truth.as_str() {
-                "cpu" => Truth::Cpu,
-                "analytic" => Truth::DeviceAnalytic,
-                "auto" => Truth::Auto,
-                other => {
-                    return Err(Error::Usage(format!(
-                        "--truth {other:?}: expected cpu, analytic or auto"
-                    )))
-                }
+            let truth = match truth {
+                TruthArg::Cpu => Truth::Cpu,
+                TruthArg::Analytic => Truth::DeviceAnalytic,
+                TruthArg::Auto => Truth::Auto,
             };
             let scene = Scene::load(&scene)?;
             let config = AccuracyConfig {
@@ -724,7 +742,7 @@ fn bench_command(a: &BenchArgs) -> Result<(), Error> {
         counts: a.counts.clone(),
         seconds: a.seconds,
         warmup_frames: a.warmup_frames,
-        size: a.size,
+        size: a.size.unwrap_or(bench::runner::DEFAULT_SIZE),
         scene,
         seed: a.seed,
         rounds: a.rounds,

@@ -50,17 +50,27 @@ pub struct BenchConfig {
     pub cull: Culling,
 }
 
+/// Defaults of the bench, the one place they are written (the CLI takes them from here).
+pub const DEFAULT_COUNTS: [usize; 4] = [100, 1000, 10_000, 100_000];
+/// The paper's protocol: 60 s per cell.
+pub const DEFAULT_SECONDS: f64 = 60.0;
+pub const DEFAULT_WARMUP_FRAMES: u32 = 10;
+/// The paper's image size.
+pub const DEFAULT_SIZE: (u32, u32) = (500, 500);
+pub const DEFAULT_SEED: u64 = 7;
+pub const DEFAULT_ROUNDS: u32 = 3;
+
 impl Default for BenchConfig {
     fn default() -> Self {
         BenchConfig {
             methods: Method::parse_list(DEFAULT_METHODS).unwrap_or_default(),
-            counts: vec![100, 1000, 10_000, 100_000],
-            seconds: 60.0,
-            warmup_frames: 10,
-            size: (500, 500),
+            counts: DEFAULT_COUNTS.to_vec(),
+            seconds: DEFAULT_SECONDS,
+            warmup_frames: DEFAULT_WARMUP_FRAMES,
+            size: DEFAULT_SIZE,
             scene: None,
-            seed: 7,
-            rounds: 3,
+            seed: DEFAULT_SEED,
+            rounds: DEFAULT_ROUNDS,
             rotation_period_s: 10.0,
             frames_in_flight: 2,
             progress: true,
