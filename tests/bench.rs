@@ -4,7 +4,6 @@
 mod common;
 
 use std::path::PathBuf;
-use std::process::Command;
 
 use common::*;
 use glyphmarch::render::Culling;
@@ -23,7 +22,7 @@ fn out_dir(name: &str) -> PathBuf {
 #[test]
 fn short_bench_writes_four_consistent_files() {
     let dir = out_dir("bench-short");
-    let out = Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
+    let out = common::bin()
         .args([
             "bench",
             "--methods",
@@ -174,7 +173,7 @@ fn frustum_culling_drops_vertices_and_keeps_the_image() {
     std::fs::write(&scene_path, json).unwrap();
     let vertices = |extra: &[&str], name: &str| {
         let dir = out_dir(name);
-        let out = Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
+        let out = common::bin()
             .args([
                 "bench",
                 "--methods",

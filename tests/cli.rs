@@ -4,11 +4,9 @@
 mod common;
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
-}
+use common::{assert_fails_with, bin};
 
 fn tmp(name: &str) -> PathBuf {
     let dir = PathBuf::from(concat!(
@@ -32,23 +30,6 @@ fn render(scene_text: &str, name: &str, extra: &[&str]) -> Output {
         .args(extra)
         .output()
         .unwrap()
-}
-
-/// Asserts a clean failure: exit code 1 (or 2 for argument errors), no panic, and `needle` in
-/// the error message.
-fn assert_fails_with(out: &Output, needle: &str) {
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success(),
-        "expected failure, got success; stderr: {stderr}"
-    );
-    assert!(!stderr.contains("panicked"), "panic: {stderr}");
-    assert!(
-        matches!(out.status.code(), Some(1) | Some(2)),
-        "exit status {:?}: {stderr}",
-        out.status
-    );
-    assert!(stderr.contains(needle), "expected {needle:?} in: {stderr}");
 }
 
 const GOOD: &str = r#"{"camera": {"eye": [0, 0, 12], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y_deg": 40},

@@ -3,6 +3,8 @@
 
 mod common;
 
+use common::frame_along;
+
 use common::*;
 use glam::{DMat3, DVec3};
 use glyphmarch::{Method, Renderer, Scene, SdfSettings};
@@ -74,13 +76,6 @@ fn cone_hit(
         .windows(2)
         .find(|w| q(0.5 * (w[0] + w[1])) <= 0.0)
         .map(|w| w[0])
-}
-
-fn frame_along(d: DVec3) -> [DVec3; 3] {
-    let e1 = d.normalize();
-    let helper = if e1.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
-    let e2 = e1.cross(helper).normalize();
-    [e1, e2, e1.cross(e2)]
 }
 
 fn axes_json(a: [DVec3; 3]) -> String {

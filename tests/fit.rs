@@ -10,7 +10,7 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use glam::{DMat3, DQuat, DVec3};
 use glyphmarch::fit::gradients::GradientTable;
@@ -19,9 +19,7 @@ use glyphmarch::fit::{uncertainty, VoxelFitter, CONE_NOT_FITTED, CONE_UNDEFINED}
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
-}
+use common::{assert_fails_with, bin};
 
 fn tmp(name: &str) -> PathBuf {
     let dir = PathBuf::from(concat!(
@@ -353,19 +351,6 @@ fn summary(out: &Output) -> serde_json::Value {
             String::from_utf8_lossy(&out.stdout)
         )
     })
-}
-
-/// A clean failure: exit code 1 (2 for argument errors), no panic, `needle` in the message.
-fn assert_fails_with(out: &Output, needle: &str) {
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "expected failure; stderr: {stderr}");
-    assert!(!stderr.contains("panicked"), "panic: {stderr}");
-    assert!(
-        matches!(out.status.code(), Some(1) | Some(2)),
-        "exit status {:?}: {stderr}",
-        out.status
-    );
-    assert!(stderr.contains(needle), "expected {needle:?} in: {stderr}");
 }
 
 fn read(path: &str) -> Image {

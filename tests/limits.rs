@@ -8,9 +8,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
-}
+use common::bin;
 
 fn dir(name: &str) -> PathBuf {
     let d = PathBuf::from(concat!(

@@ -9,7 +9,6 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use common::{assert_clean, context, data_dir, save_for_inspection, PinholeCamera};
 use glam::{DMat3, DVec3};
@@ -404,7 +403,7 @@ fn info_command_on_a_scene_file_with_relative_paths() {
         .to_string(),
     )
     .unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
+    let out = common::bin()
         .arg("info")
         .arg(&scene)
         .current_dir("/")
@@ -1004,7 +1003,7 @@ fn policies_are_explicit_and_counted() {
     let st = load(serde_json::json!({"extent": [[0, 1], [0, 0], [0, 0]]})).field_stats();
     assert_eq!((st.selected, st.drawn, st.skipped.background), (2, 1, 1));
     // The binary: same entry as flags.
-    let out = Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
+    let out = common::bin()
         .args(["info", "--tensor"])
         .arg(&path)
         .args(["--order", "dipy", "--negative", "skip", "--slice", "y:1"])
@@ -1219,10 +1218,7 @@ fn bad_inputs_through_the_binary_never_panic() {
             "fsl".into(),
         ],
     ] {
-        let out = Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
-            .args(&args)
-            .output()
-            .unwrap();
+        let out = common::bin().args(&args).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
         assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
@@ -1235,10 +1231,7 @@ fn bad_inputs_through_the_binary_never_panic() {
         vec!["info", "--tensor", "a.nii", "--slice", "w:3"],
         vec!["info"],
     ] {
-        let out = Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
-            .args(&args)
-            .output()
-            .unwrap();
+        let out = common::bin().args(&args).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
     }
@@ -1259,7 +1252,7 @@ fn render_and_bench_run_on_a_real_data_scene() {
     )
     .unwrap();
     let png = dir.join("slice.png");
-    let out = Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
+    let out = common::bin()
         .arg("render")
         .arg(&scene)
         .args(["--size", "200x200", "--validation", "--out"])
@@ -1273,7 +1266,7 @@ fn render_and_bench_run_on_a_real_data_scene() {
     );
     assert!(std::fs::metadata(&png).unwrap().len() > 1000);
     let bench = dir.join("bench");
-    let out = Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
+    let out = common::bin()
         .arg("bench")
         .args(["--evals"])
         .arg(&evals)

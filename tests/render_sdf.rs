@@ -3,6 +3,8 @@
 
 mod common;
 
+use common::frame_along;
+
 use common::*;
 use glam::DVec3;
 use glyphmarch::{Method, Renderer, Scene, SdfSettings};
@@ -24,14 +26,6 @@ fn scene_json(eye: [f64; 3], target: [f64; 3], glyphs: &[String]) -> String {
             "background": [0, 0, 0], "glyphs": [{}]}}"#,
         glyphs.join(", ")
     )
-}
-
-/// An orthonormal frame with e1 along `d`.
-fn frame_along(d: DVec3) -> [DVec3; 3] {
-    let e1 = d.normalize();
-    let helper = if e1.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
-    let e2 = e1.cross(helper).normalize();
-    [e1, e2, e1.cross(e2)]
 }
 
 const I3: [DVec3; 3] = [DVec3::X, DVec3::Y, DVec3::Z];

@@ -4,6 +4,8 @@
 //! window and a resize the swapchain has to notice by itself) runs clean, keys switch methods
 //! building each pipeline once, and without a display the command says so.
 
+mod common;
+
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -12,9 +14,7 @@ use std::time::{Duration, Instant};
 /// Longest a single viewer run may take (lavapipe with validation, two busy cores).
 const RUN_TIMEOUT: Duration = Duration::from_secs(300);
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
-}
+use common::bin;
 
 fn out_dir(test: &str) -> PathBuf {
     let dir = PathBuf::from(concat!(

@@ -3,10 +3,41 @@
 #![allow(dead_code)]
 
 use std::path::PathBuf;
+use std::process::Command;
 use std::sync::Arc;
 
 use glam::DVec3;
 use glyphmarch::{Context, ContextOptions, Ellipsoid, RenderedImage};
+
+/// The `glyphmarch` binary under test.
+pub fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
+}
+
+/// Asserts a clean failure of a command: exit status 1 (or 2 for argument errors), no panic,
+/// and `needle` in the error message.
+pub fn assert_fails_with(out: &std::process::Output, needle: &str) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success(),
+        "expected failure, got success; stderr: {stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "panic: {stderr}");
+    assert!(
+        matches!(out.status.code(), Some(1) | Some(2)),
+        "exit status {:?}: {stderr}",
+        out.status
+    );
+    assert!(stderr.contains(needle), "expected {needle:?} in: {stderr}");
+}
+
+/// A right-handed orthonormal frame whose first axis is along `d`.
+pub fn frame_along(d: DVec3) -> [DVec3; 3] {
+    let e1 = d.normalize();
+    let helper = if e1.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
+    let e2 = e1.cross(helper).normalize();
+    [e1, e2, e1.cross(e2)]
+}
 
 /// A device context with the Khronos validation layer on (tests always validate).
 pub fn context() -> Arc<Context> {
