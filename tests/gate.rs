@@ -154,13 +154,22 @@ fn stored_baselines_counters_and_a_known_slowdown() {
     let (code, out, _) = compare(&empty, &[&run], &[]);
     assert_eq!(code, 1, "{out}");
     assert!(out.contains("no cells"), "{out}");
+    for (name, bad) in [("zero", 0.0), ("negative", -2.5)] {
+        let mut v = summary.clone();
+        cell(&mut v, "sdf")["gpu_ms"]["p50"] = serde_json::json!(bad);
+        let path = d.join(format!("{name}.json"));
+        write_json(&path, &v);
+        let (code, out, _) = compare(&path, &[&run], &[]);
+        assert_eq!(code, 1, "{name}: {out}");
+        assert!(out.contains("gpu_ms.p50"), "{name}: {out}");
+    }
     let mut v = summary.clone();
-    cell(&mut v, "sdf")["gpu_ms"]["p50"] = serde_json::json!(0.0);
-    let zero = d.join("zero.json");
-    write_json(&zero, &v);
-    let (code, out, _) = compare(&zero, &[&run], &[]);
+    cell(&mut v, "sdf")["instructions_per_frame"] = serde_json::json!(-1.0);
+    let path = d.join("negative-instructions.json");
+    write_json(&path, &v);
+    let (code, out, _) = compare(&path, &[&run], &[]);
     assert_eq!(code, 1, "{out}");
-    assert!(out.contains("gpu_ms.p50"), "{out}");
+    assert!(out.contains("instructions_per_frame"), "{out}");
 
     // A baseline of another size is not comparable.
     let mut v = summary.clone();

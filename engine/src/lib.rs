@@ -5,6 +5,10 @@
 //! [`render`] (GPU buffers, one pass per method, offscreen target) → pixels, and [`bench`]
 //! (frames in flight, timestamps, reports) → timings. [`vk`] is the Vulkan layer under both.
 
+// Unsafe code lives in the Vulkan layer only (each block with its reason); the compiler
+// holds everything else to that.
+#![deny(unsafe_code)]
+
 pub mod accuracy;
 pub mod bench;
 pub mod error;
@@ -14,6 +18,7 @@ pub mod mesh;
 pub mod present;
 pub mod render;
 pub mod scene;
+#[allow(unsafe_code)]
 pub mod vk;
 
 pub use error::{Error, Result};

@@ -1,4 +1,5 @@
 //! `glyphmarch`: the command line. Argument parsing and calls into the engine, nothing else.
+#![forbid(unsafe_code)]
 
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -46,9 +46,10 @@ pub fn submit_once<R>(
         .vk_call("vkCreateFence")?;
     let cmds = [cmd];
     let submit = vk::SubmitInfo::default().command_buffers(&cmds);
-    // SAFETY: the queue is used from one thread at a time (the context is not shared across
-    // threads while recording); the fence tracks completion.
-    let submitted = unsafe { device.queue_submit(ctx.queue, &[submit], fence) }
+    // SAFETY: with_queue holds the queue's lock (external synchronization); the fence tracks
+    // completion.
+    let submitted = ctx
+        .with_queue(|q| unsafe { device.queue_submit(q, &[submit], fence) })
         .vk_call("vkQueueSubmit")
         // SAFETY: waiting on the fence submitted just above.
         .and_then(|_| {
@@ -70,7 +71,7 @@ impl Drop for PoolGuard<'_> {
         // SAFETY: the pool's buffers are finished: this runs after the fence wait or on a path
         // where nothing was submitted. A failed submit may leave work in flight; wait for it.
         unsafe {
-            let _ = self.ctx.device.queue_wait_idle(self.ctx.queue);
+            let _ = self.ctx.with_queue(|q| self.ctx.device.queue_wait_idle(q));
             self.ctx.device.destroy_command_pool(self.pool, None);
         }
     }

@@ -174,14 +174,12 @@ impl FrameRing {
             .wait_semaphores(&wait_semaphores)
             .wait_dst_stage_mask(&wait_stages)
             .signal_semaphores(signals);
-        // SAFETY: single-threaded queue use; the fence tracks this submission; the caller's
-        // semaphores are live and have a valid signal/wait pairing.
-        unsafe {
-            self.ctx
-                .device
-                .queue_submit(self.ctx.queue, &[submit], slot.fence)
-        }
-        .vk_call("vkQueueSubmit")?;
+        // SAFETY: with_queue holds the queue's lock (external synchronization); the fence
+        // tracks this submission; the caller's semaphores are live and have a valid
+        // signal/wait pairing.
+        self.ctx
+            .with_queue(|q| unsafe { self.ctx.device.queue_submit(q, &[submit], slot.fence) })
+            .vk_call("vkQueueSubmit")?;
         let id = self.next_id;
         self.next_id += 1;
         slot.pending = Some(id);

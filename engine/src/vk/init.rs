@@ -75,7 +75,11 @@ pub struct Context {
     /// Kept for surface-support queries (window presentation).
     pub(crate) physical: vk::PhysicalDevice,
     pub(crate) device: ash::Device,
-    pub(crate) queue: vk::Queue,
+    /// The one queue. Vulkan requires host access to a queue (submit, present, wait idle) to be
+    /// externally synchronized; the context is shareable, so every such use goes through
+    /// [`Context::with_queue`], which holds `queue_lock`.
+    queue: vk::Queue,
+    queue_lock: Mutex<()>,
     pub(crate) queue_family: u32,
     allocator: ManuallyDrop<Mutex<Allocator>>,
     pub info: DeviceInfo,
@@ -213,6 +217,7 @@ impl Context {
                     physical: candidate.physical,
                     device,
                     queue,
+                    queue_lock: Mutex::new(()),
                     queue_family,
                     allocator: ManuallyDrop::new(Mutex::new(allocator)),
                     info: candidate.info,
@@ -405,9 +410,24 @@ impl Context {
     }
 
     /// Waits until the queue is idle (used before tearing things down).
+    /// Runs `f` with the queue while holding its lock (Vulkan's external synchronization of
+    /// vkQueueSubmit, vkQueuePresentKHR and vkQueueWaitIdle), so two threads sharing the
+    /// context never use it at once.
+    pub(crate) fn with_queue<R>(&self, f: impl FnOnce(vk::Queue) -> R) -> R {
+        // A poisoned lock only means another thread panicked while submitting; the queue
+        // handle itself is still valid.
+        let _guard = self
+            .queue_lock
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        f(self.queue)
+    }
+
     pub fn wait_idle(&self) -> Result<()> {
-        // SAFETY: plain wait on the owned device.
-        unsafe { self.device.device_wait_idle() }.vk_call("vkDeviceWaitIdle")
+        // SAFETY: a plain wait on the owned device, with the queue's lock held (vkDeviceWaitIdle
+        // needs every queue externally synchronized).
+        self.with_queue(|_| unsafe { self.device.device_wait_idle() })
+            .vk_call("vkDeviceWaitIdle")
     }
 }
 

@@ -534,7 +534,11 @@ impl Swapchain {
             .image_indices(&indices);
         // SAFETY: the image was acquired and its frame, which signals the semaphore, was
         // submitted to the same queue just before.
-        match unsafe { self.loader.queue_present(self.ctx.queue, &info) } {
+        // The queue's lock is held for the call (external synchronization).
+        match self
+            .ctx
+            .with_queue(|q| unsafe { self.loader.queue_present(q, &info) })
+        {
             Ok(false) => Ok(Presented::Optimal),
             Ok(true) => Ok(Presented::Suboptimal),
             Err(vk::Result::ERROR_OUT_OF_DATE_KHR) => Ok(Presented::OutOfDate),
