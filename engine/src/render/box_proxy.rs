@@ -12,13 +12,14 @@ use ash::vk;
 use super::instances::{
     cone_attributes, ellipsoid_attributes, ellipsoid_binding, upload_device_local, InstanceBuffer,
 };
-use super::method::{DistanceBound, NormalMethod, Proxy, SdfSettings};
+use super::method::{Proxy, SdfSettings};
+use super::spec_constants::{ConeConstants, SdfConstants, SuperquadricConstants};
 use super::target::{Attachments, DEPTH_FORMAT};
 use super::FRONT_FACE;
 use crate::error::Result;
 use crate::scene::FrameConstants;
 use crate::vk::command::{bind_pipeline, draw_indexed_indirect_instanced, draw_indexed_instanced};
-use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline, SpecValue};
+use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline};
 use crate::vk::{Buffer, Context};
 
 /// The 36 indices of a box whose corner `c` is at ((c&1)·2−1, (c>>1&1)·2−1, (c>>2&1)·2−1),
@@ -101,26 +102,6 @@ pub struct ProxyPass {
     pub proxy: Proxy,
 }
 
-pub(crate) fn sdf_constants(settings: SdfSettings) -> Vec<SpecValue> {
-    vec![
-        SpecValue::U32(settings.max_steps),
-        SpecValue::F32(settings.hit_eps),
-        SpecValue::U32(match settings.normals {
-            NormalMethod::Analytic => 0,
-            NormalMethod::CentralDifferences => 1,
-        }),
-        SpecValue::U32(match settings.bound {
-            DistanceBound::Directional => 0,
-            DistanceBound::Lipschitz => 1,
-        }),
-        SpecValue::U32(settings.refine as u32),
-        SpecValue::U32(settings.early_miss as u32),
-        SpecValue::F32(settings.lod_px),
-        SpecValue::U32(16),
-        SpecValue::F32(1e-2),
-    ]
-}
-
 impl ProxyPass {
     /// `proxy` applies to ellipsoids; cones always draw their boxes.
     pub fn new(
@@ -137,16 +118,12 @@ impl ProxyPass {
             Proxy::Quad => "ellipsoid_quad.vert",
         };
         let (fragment_shader, spec) = match shader {
-            ProxyShader::Sdf(s) => ("ellipsoid_sdf.frag", sdf_constants(s)),
+            ProxyShader::Sdf(s) => ("ellipsoid_sdf.frag", SdfConstants::from(s).values()),
             ProxyShader::Analytic => ("ellipsoid_analytic.frag", Vec::new()),
             ProxyShader::Bare => ("box_flat.frag", Vec::new()),
             ProxyShader::Superquadric { gamma_x100 } => (
                 "superquadric_sdf.frag",
-                vec![
-                    SpecValue::U32(128),
-                    SpecValue::F32(1e-4),
-                    SpecValue::F32(gamma_x100 as f32 / 100.0),
-                ],
+                SuperquadricConstants::with_gamma(gamma_x100 as f32 / 100.0).values(),
             ),
             ProxyShader::Cone { max_steps, hit_eps } => {
                 vertex_shader = "cone_box.vert";
@@ -155,7 +132,7 @@ impl ProxyPass {
                 attributes = cone_attributes();
                 (
                     "cone_sdf.frag",
-                    vec![SpecValue::U32(max_steps), SpecValue::F32(hit_eps)],
+                    ConeConstants { max_steps, hit_eps }.values(),
                 )
             }
         };

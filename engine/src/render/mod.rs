@@ -7,6 +7,7 @@ pub mod instances;
 pub mod mesh;
 pub mod method;
 pub mod occlusion;
+pub mod spec_constants;
 pub mod splat;
 pub mod target;
 

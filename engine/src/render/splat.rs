@@ -178,7 +178,7 @@ impl SplatPass {
             SplatMarch::Analytic => ("ellipsoid_analytic.frag", Vec::new()),
             SplatMarch::Sdf => (
                 "ellipsoid_sdf.frag",
-                super::box_proxy::sdf_constants(super::SdfSettings::default()),
+                super::spec_constants::SdfConstants::from(super::SdfSettings::default()).values(),
             ),
         };
         let raster = Pipeline::graphics(
