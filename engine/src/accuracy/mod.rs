@@ -3,6 +3,7 @@
 //! GPU frame time.
 
 pub mod exact;
+#[cfg(feature = "reports")]
 pub mod report;
 
 use std::sync::Arc;

@@ -4,10 +4,13 @@
 pub mod ab;
 pub mod compare;
 pub mod instructions;
+#[cfg(feature = "reports")]
 pub mod progress;
+#[cfg(feature = "reports")]
 pub mod report;
 pub mod runner;
 pub mod stats;
 
+#[cfg(feature = "reports")]
 pub use progress::BarProgress;
 pub use runner::{run, BenchConfig, BenchSummary, CellResult, FrameSample, Progress};
