@@ -1,5 +1,12 @@
-//! Shared test helpers: a validated device context, an independent CPU ray caster (analytic
-//! ray–ellipsoid in f64, its own implementation of the camera contract), image comparison.
+//! Shared test helpers: a validated device context, a CPU ray caster (analytic ray–ellipsoid
+//! in f64, its own implementation of the camera contract), image comparison.
+//!
+//! Said plainly: the ray–ellipsoid solver below is the same formulation as the engine's exact
+//! reference (`accuracy/exact.rs`: unit-sphere frame, solved about the point of closest
+//! approach) written a second time, not a different method. It is independent of everything
+//! the GPU tests check (shaders, packing, proxies, camera and depth conventions), and the
+//! formulation itself is checked against closed-form cases (spheres, axis-aligned rays) in
+//! the engine's unit tests; a bug shared by the two copies would not be caught here.
 #![allow(dead_code)]
 
 use std::path::PathBuf;

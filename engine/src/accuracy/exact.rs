@@ -260,3 +260,53 @@ fn screen_rect(
         clamp(y1 + 1.0, h),
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+
+    fn ellipsoid(center: DVec3, axes: [DVec3; 3], radii: DVec3) -> Ellipsoid {
+        Ellipsoid {
+            center,
+            axes,
+            radii,
+            color: Vec3::ONE,
+        }
+    }
+
+    /// The solver against closed-form cases: spheres, rays along an axis, the second root
+    /// past t_min, misses, and a far needle where b² − ac would cancel.
+    #[test]
+    fn intersections_match_closed_forms() {
+        let i3 = [DVec3::X, DVec3::Y, DVec3::Z];
+        let s = ellipsoid(DVec3::ZERO, i3, DVec3::ONE);
+        let t = intersect(&s, DVec3::new(0.0, 0.0, 5.0), -DVec3::Z, 0.0).unwrap();
+        assert!((t - 4.0).abs() < 1e-12, "{t}");
+        // Inside: the far root.
+        let t = intersect(&s, DVec3::ZERO, DVec3::X, 0.0).unwrap();
+        assert!((t - 1.0).abs() < 1e-12, "{t}");
+        // Past the near root by t_min: the far one.
+        let t = intersect(&s, DVec3::new(0.0, 0.0, 5.0), -DVec3::Z, 4.5).unwrap();
+        assert!((t - 6.0).abs() < 1e-12, "{t}");
+        // A miss just outside, a hit just inside the silhouette (x = 1 ∓ 1e-9).
+        assert!(intersect(&s, DVec3::new(1.0 + 1e-9, 0.0, 5.0), -DVec3::Z, 0.0).is_none());
+        assert!(intersect(&s, DVec3::new(1.0 - 1e-9, 0.0, 5.0), -DVec3::Z, 0.0).is_some());
+        // A rotated ellipsoid hit along each of its axes: distance minus that semi-axis.
+        let q = glam::DQuat::from_euler(glam::EulerRot::XYZ, 0.3, -0.7, 1.1);
+        let axes = [q * DVec3::X, q * DVec3::Y, q * DVec3::Z];
+        let c = DVec3::new(1.0, -2.0, 3.0);
+        let e = ellipsoid(c, axes, DVec3::new(3.0, 1.5, 0.25));
+        for k in 0..3 {
+            let eye = c + 10.0 * axes[k];
+            let t = intersect(&e, eye, -axes[k], 0.0).unwrap();
+            assert!((t - (10.0 - e.radii[k])).abs() < 1e-12, "axis {k}: {t}");
+        }
+        // A 1e6:1 needle 1e5 away, hit at x = 0.5: z = 1e-6·√0.75 in closed form.
+        let needle = ellipsoid(DVec3::ZERO, i3, DVec3::new(1.0, 1e-6, 1e-6));
+        let t = intersect(&needle, DVec3::new(0.5, 0.0, 1e5), -DVec3::Z, 0.0).unwrap();
+        let want = 1e5 - 1e-6 * 0.75f64.sqrt();
+        assert!((t - want).abs() < 1e-9, "{t} vs {want}");
+        assert!(intersect(&needle, DVec3::new(0.5, 2e-6, 1e5), -DVec3::Z, 0.0).is_none());
+    }
+}
