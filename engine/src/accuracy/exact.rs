@@ -297,9 +297,9 @@ mod tests {
         let axes = [q * DVec3::X, q * DVec3::Y, q * DVec3::Z];
         let c = DVec3::new(1.0, -2.0, 3.0);
         let e = ellipsoid(c, axes, DVec3::new(3.0, 1.5, 0.25));
-        for k in 0..3 {
-            let eye = c + 10.0 * axes[k];
-            let t = intersect(&e, eye, -axes[k], 0.0).unwrap();
+        for (k, &axis) in axes.iter().enumerate() {
+            let eye = c + 10.0 * axis;
+            let t = intersect(&e, eye, -axis, 0.0).unwrap();
             assert!((t - (10.0 - e.radii[k])).abs() < 1e-12, "axis {k}: {t}");
         }
         // A 1e6:1 needle 1e5 away, hit at x = 0.5: z = 1e-6·√0.75 in closed form.
