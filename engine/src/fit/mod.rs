@@ -322,7 +322,12 @@ pub fn run(opts: &FitOptions) -> Result<FitSummary> {
                     ),
                 ));
             }
-            Some(m.data.iter().map(|&v| v.is_finite() && v != 0.0).collect())
+            Some(
+                m.data
+                    .iter()
+                    .map(|&v| crate::scene::field::mask_keeps(v as f64))
+                    .collect(),
+            )
         }
     };
     let in_mask = |v: usize| match &mask {

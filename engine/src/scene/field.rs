@@ -508,6 +508,12 @@ fn decode<T: DataElement>(
     Ok(T::from_raw_vec(raw, e)?.into_iter().map(to_f64).collect())
 }
 
+/// The one mask rule, for `render` and `fit` alike: a voxel is kept where the mask is finite
+/// and not zero (NaN and ±∞ mask it out, as zero does).
+pub fn mask_keeps(value: f64) -> bool {
+    value.is_finite() && value != 0.0
+}
+
 /// The `.img` (or `.img.gz`) holding the voxels of an Analyze-style `.hdr` pair, as the NIfTI
 /// reader looks for it; `None` for a single-file `.nii(.gz)`.
 fn nifti_image_file(path: &Path) -> Option<PathBuf> {
@@ -1191,8 +1197,7 @@ pub fn load(
             for i in x[0]..=x[1] {
                 let v = i + dims[0] * (j + dims[1] * k);
                 if let Some(m) = &mask {
-                    let m = m.data[v];
-                    if !(m.is_finite() && m != 0.0) {
+                    if !mask_keeps(m.data[v]) {
                         stats.skipped.masked += 1;
                         continue;
                     }
