@@ -965,6 +965,69 @@ fn selection(spec: &TensorFieldSpec, dims: [usize; 3], what: &str) -> Result<[[u
     Ok(r)
 }
 
+/// Why the per-voxel policy does not draw a voxel (counted in [`Skipped`]; masked and
+/// non-finite voxels are decided before it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Skip {
+    Background,
+    Invalid,
+    Negative,
+    FaThreshold,
+}
+
+/// What the per-voxel policy makes of a voxel it draws: eigenvalues (sorted, after the
+/// negative-eigenvalue policy), their eigenvectors (voxel frame), FA, and whether negative
+/// eigenvalues were adjusted.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct VoxelShape {
+    l: [f64; 3],
+    e: [DVec3; 3],
+    fa: f64,
+    negative: bool,
+}
+
+/// The per-voxel policy (README, "Hard voxels: policies and counts"), as a pure function of one
+/// voxel's eigen-decomposition: background floor, orthonormal eigenvectors, sorting, rounding
+/// of zero eigenvalues, the negative-eigenvalue policy, the FA threshold — in that order.
+fn voxel_shape(
+    l: [f64; 3],
+    e: [DVec3; 3],
+    spec: &TensorFieldSpec,
+) -> std::result::Result<VoxelShape, Skip> {
+    let biggest = l.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    if biggest <= spec.background_floor {
+        return Err(Skip::Background);
+    }
+    let e = orthonormal(e).ok_or(Skip::Invalid)?;
+    let (mut l, mut e) = sorted(l, e);
+    // Rounding of an exactly zero eigenvalue is zero, not a negative fit.
+    for x in &mut l {
+        if *x < 0.0 && *x > -NEGATIVE_TOLERANCE * biggest {
+            *x = 0.0;
+        }
+    }
+    let negative = l[2] < 0.0;
+    if negative {
+        match spec.negative {
+            NegativePolicy::Skip => return Err(Skip::Negative),
+            NegativePolicy::Clamp => {
+                l = l.map(|x| x.max(0.0));
+                if l[0] <= 0.0 {
+                    return Err(Skip::Negative);
+                }
+            }
+            NegativePolicy::Abs | NegativePolicy::Highlight => {
+                (l, e) = sorted(l.map(f64::abs), e);
+            }
+        }
+    }
+    let fa = fractional_anisotropy(l);
+    if spec.fa_threshold.is_some_and(|t| fa < t) {
+        return Err(Skip::FaThreshold);
+    }
+    Ok(VoxelShape { l, e, fa, negative })
+}
+
 /// Loads a tensor field and turns its selected voxels into glyphs (x fastest, then y, z).
 /// Relative paths resolve against `base_dir`. `what` names the entry in errors.
 pub fn load(
@@ -1209,49 +1272,25 @@ pub fn load(
                     }
                     VoxelData::Eigen(l, e) => (l, e),
                 };
-                let biggest = l.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-                if biggest <= spec.background_floor {
-                    stats.skipped.background += 1;
-                    continue;
-                }
-                let Some(e) = orthonormal(e) else {
-                    stats.skipped.invalid += 1;
-                    continue;
+                let shape = match voxel_shape(l, e, spec) {
+                    Ok(shape) => shape,
+                    Err(skip) => {
+                        match skip {
+                            Skip::Background => stats.skipped.background += 1,
+                            Skip::Invalid => stats.skipped.invalid += 1,
+                            Skip::Negative => stats.skipped.negative += 1,
+                            Skip::FaThreshold => stats.skipped.fa_threshold += 1,
+                        }
+                        continue;
+                    }
                 };
-                let (mut l, mut e) = sorted(l, e);
-                // Rounding of an exactly zero eigenvalue is zero, not a negative fit.
-                for x in &mut l {
-                    if *x < 0.0 && *x > -NEGATIVE_TOLERANCE * biggest {
-                        *x = 0.0;
-                    }
-                }
+                let VoxelShape { l, e, fa, negative } = shape;
                 let mut color = None;
-                if l[2] < 0.0 {
-                    match spec.negative {
-                        NegativePolicy::Skip => {
-                            stats.skipped.negative += 1;
-                            continue;
-                        }
-                        NegativePolicy::Clamp => {
-                            l = l.map(|x| x.max(0.0));
-                            if l[0] <= 0.0 {
-                                stats.skipped.negative += 1;
-                                continue;
-                            }
-                        }
-                        NegativePolicy::Abs | NegativePolicy::Highlight => {
-                            (l, e) = sorted(l.map(f64::abs), e);
-                            if spec.negative == NegativePolicy::Highlight {
-                                color = Some(negative_color);
-                            }
-                        }
-                    }
+                if negative {
                     stats.adjusted.negative += 1;
-                }
-                let fa = fractional_anisotropy(l);
-                if spec.fa_threshold.is_some_and(|t| fa < t) {
-                    stats.skipped.fa_threshold += 1;
-                    continue;
+                    if spec.negative == NegativePolicy::Highlight {
+                        color = Some(negative_color);
+                    }
                 }
                 let world_axes = e.map(|a| (rotation * a).normalize());
                 let center = affine.apply(DVec3::new(i as f64, j as f64, k as f64));
@@ -1345,6 +1384,61 @@ fn hint_2d(dims: &[usize]) -> &'static str {
 
 #[cfg(test)]
 mod tests {
+    /// The per-voxel policy on its own, one rule at a time.
+    #[test]
+    fn voxel_policy_rules_in_order() {
+        use super::{voxel_shape, NegativePolicy, Skip, TensorFieldSpec};
+        use glam::DVec3;
+        let e = [DVec3::X, DVec3::Y, DVec3::Z];
+        let spec = TensorFieldSpec::default();
+        // Below the background floor, whatever else is wrong.
+        assert_eq!(
+            voxel_shape([1e-9, 0.0, -1e-9], e, &spec),
+            Err(Skip::Background)
+        );
+        // Eigenvectors that are not orthonormal.
+        let bad = [DVec3::X, DVec3::X, DVec3::Z];
+        assert_eq!(
+            voxel_shape([1e-3, 5e-4, 2e-4], bad, &spec),
+            Err(Skip::Invalid)
+        );
+        // Sorted, largest first, eigenvectors following their eigenvalues.
+        let v = voxel_shape([2e-4, 1e-3, 5e-4], e, &spec).unwrap();
+        assert_eq!(v.l, [1e-3, 5e-4, 2e-4]);
+        assert_eq!(v.e, [DVec3::Y, DVec3::Z, DVec3::X]);
+        assert!(!v.negative);
+        // A rounding-sized negative eigenvalue is zero, not a negative fit.
+        let v = voxel_shape([1e-3, 5e-4, -1e-20], e, &spec).unwrap();
+        assert!(!v.negative && v.l[2] == 0.0);
+        // Truly negative: each policy.
+        let neg = [1e-3, 5e-4, -3e-4];
+        let with = |p| TensorFieldSpec {
+            negative: p,
+            ..TensorFieldSpec::default()
+        };
+        assert_eq!(
+            voxel_shape(neg, e, &with(NegativePolicy::Skip)),
+            Err(Skip::Negative)
+        );
+        let c = voxel_shape(neg, e, &with(NegativePolicy::Clamp)).unwrap();
+        assert_eq!((c.l, c.negative), ([1e-3, 5e-4, 0.0], true));
+        let a = voxel_shape(neg, e, &with(NegativePolicy::Abs)).unwrap();
+        assert_eq!(a.l, [1e-3, 5e-4, 3e-4]);
+        assert_eq!(
+            voxel_shape([-1e-3, -5e-4, -3e-4], e, &with(NegativePolicy::Clamp)),
+            Err(Skip::Negative)
+        );
+        // The FA threshold comes last.
+        let iso = TensorFieldSpec {
+            fa_threshold: Some(0.2),
+            ..TensorFieldSpec::default()
+        };
+        assert_eq!(
+            voxel_shape([1e-3, 1e-3, 1e-3], e, &iso),
+            Err(Skip::FaThreshold)
+        );
+    }
+
     use super::*;
 
     #[test]
