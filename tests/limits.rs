@@ -356,9 +356,67 @@ fn a_full_disk_leaves_no_partial_output() {
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
+        // bench (summary.json, frames.csv, table.md, fps.svg) and fit (four .nii.gz) into the
+        // same 4 KiB that are left: each fails naming a file, and whatever it did write is
+        // whole (a summary that parses), never a truncated or temporary file.
+        let bench_out = mnt.join("bench");
+        let b = bin()
+            .arg("bench")
+            .args([
+                "--methods",
+                "boxes",
+                "--counts",
+                "8",
+                "--frames",
+                "2",
+                "--size",
+                "16x16",
+            ])
+            .args(["--warmup-frames", "0", "--rounds", "1", "--quiet", "--out"])
+            .arg(&bench_out)
+            .output()
+            .unwrap();
+        let bench_files: Vec<PathBuf> = std::fs::read_dir(&bench_out)
+            .map(|r| r.map(|e| e.unwrap().path()).collect())
+            .unwrap_or_default();
+        let summary_ok = std::fs::read(bench_out.join("summary.json"))
+            .map(|t| serde_json::from_slice::<serde_json::Value>(&t).is_ok());
+        let fit_out = common::data_dir().map(|data| {
+            bin()
+                .arg("fit")
+                .arg("--dwi")
+                .arg(data.join("dipy/small_64D.nii"))
+                .arg("--bval")
+                .arg(data.join("dipy/small_64D.bval"))
+                .arg("--bvec")
+                .arg(data.join("dipy/small_64D.bvec"))
+                .arg("--out-prefix")
+                .arg(mnt.join("P"))
+                .output()
+                .unwrap()
+        });
+        let after: Vec<String> = std::fs::read_dir(&mnt)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
         let _ = Command::new("umount").arg(&mnt).status();
         fails(&o, 1, "out.png");
         assert_eq!(listing, ["filler"], "a partial output remained");
+        fails(&b, 1, "bench");
+        assert!(
+            summary_ok.unwrap_or(true),
+            "a truncated summary.json remained"
+        );
+        for f in &bench_files {
+            let name = f.file_name().unwrap().to_string_lossy();
+            assert!(!name.contains("-tmp-"), "temporary file left: {name}");
+        }
+        if let Some(fit) = fit_out {
+            fails(&fit, 1, "P_");
+        }
+        for name in &after {
+            assert!(!name.contains("-tmp-"), "temporary file left: {name}");
+        }
     } else {
         eprintln!("NOTE: cannot mount a tmpfs here; checking with a read-only directory instead");
     }
@@ -428,4 +486,122 @@ fn device_out_of_memory_is_clear_and_leaks_nothing() {
     assert!(ok.is_ok());
     drop(ok);
     common::assert_clean(&ctx);
+}
+
+/// Peak resident memory (VmHWM) of a command, read from /proc while it runs (the high-water
+/// mark only grows, so the last reading before it exits is its peak).
+fn peak_rss_bytes(mut cmd: Command) -> (Output, u64) {
+    use std::io::Read;
+    let mut child = cmd
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let status = format!("/proc/{}/status", child.id());
+    let mut peak = 0u64;
+    let mut stdout = child.stdout.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut v = Vec::new();
+        let _ = stdout.read_to_end(&mut v);
+        v
+    });
+    let exit = loop {
+        if let Ok(text) = std::fs::read_to_string(&status) {
+            if let Some(kb) = text
+                .lines()
+                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+            {
+                peak = peak.max(kb * 1024);
+            }
+        }
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mut stderr = Vec::new();
+    let _ = child.stderr.take().unwrap().read_to_end(&mut stderr);
+    let out = Output {
+        status: exit,
+        stdout: reader.join().unwrap(),
+        stderr,
+    };
+    (out, peak)
+}
+
+/// Finding 7: host memory scales with the GPU records, not with 360 bytes per glyph. `info` on
+/// the largest grid allowed (20 M glyphs; it used to peak at 5.2 GB) and `render` of 4 M glyphs
+/// (the old code held ~360 B per glyph: 1.4 GB) stay within the GPU records plus a bounded
+/// working set.
+#[test]
+fn host_memory_follows_the_gpu_records() {
+    let d = dir("memory");
+    let big = d.join("g20m.json");
+    std::fs::write(
+        &big,
+        r#"{"glyphs": [{"type": "tensor_grid", "count": 20000000, "seed": 1}]}"#,
+    )
+    .unwrap();
+    let mut cmd = bin();
+    cmd.arg("info").arg(&big);
+    let (o, peak) = peak_rss_bytes(cmd);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(peak > 0, "no VmHWM read");
+    assert!(
+        peak < 300 << 20,
+        "info on 20 M glyphs peaked at {} MB",
+        peak >> 20
+    );
+
+    let n: u64 = 4_000_000;
+    let scene = d.join("g4m.json");
+    std::fs::write(
+        &scene,
+        format!(r#"{{"glyphs": [{{"type": "tensor_grid", "count": {n}, "seed": 1}}]}}"#),
+    )
+    .unwrap();
+    let mut cmd = bin();
+    cmd.arg("render")
+        .arg(&scene)
+        .args(["--size", "64x64", "--out"])
+        .arg(d.join("g4m.png"));
+    let (o, peak) = peak_rss_bytes(cmd);
+    assert!(o.status.success(), "{}", text(&o));
+    let records = n * 32;
+    let budget = records + (400 << 20);
+    assert!(
+        peak < budget,
+        "render of {n} glyphs peaked at {} MB (records {} MB, budget {} MB)",
+        peak >> 20,
+        records >> 20,
+        budget >> 20
+    );
+}
+
+/// Finding 6: a `--frames` run's table says how many frames each cell timed, not "60 s".
+#[test]
+fn frames_runs_say_frames_per_cell() {
+    let out = dir("frames-table");
+    let o = bin()
+        .arg("bench")
+        .args([
+            "--methods",
+            "boxes",
+            "--counts",
+            "8",
+            "--frames",
+            "3",
+            "--size",
+            "16x16",
+        ])
+        .args(["--warmup-frames", "0", "--rounds", "1", "--quiet", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let table = std::fs::read_to_string(out.join("table.md")).unwrap();
+    let first = table.lines().next().unwrap();
+    assert!(first.ends_with("3 frames per cell"), "{first}");
+    assert!(!first.contains(" s per cell"), "{first}");
 }
