@@ -37,7 +37,7 @@ layout(location = 6) flat out mat3 v_to_world;  // glyph frame -> world, for deb
 // touches its edges.
 void main() {
 #ifdef LISTED_INSTANCES
-    InstanceRecord record = frame.splat.instances.g[frame.splat.raster.list[gl_InstanceIndex]];
+    InstanceRecord record = frame.splat_instances.g[frame.splat_raster.list[gl_InstanceIndex]];
     in_center = record.center;
     in_radius = record.radius;
     in_ratios = uvec2(record.ratios & 0xFFFFu, record.ratios >> 16);

@@ -78,7 +78,7 @@ vec4 clipped_box_rect(vec3 c, mat3 R, vec3 half_size, vec3 row0, vec3 row1, vec3
 
 void main() {
 #ifdef LISTED_INSTANCES
-    InstanceRecord record = frame.splat.instances.g[frame.splat.raster.list[gl_InstanceIndex]];
+    InstanceRecord record = frame.splat_instances.g[frame.splat_raster.list[gl_InstanceIndex]];
     in_center = record.center;
     in_radius = record.radius;
     in_ratios = uvec2(record.ratios & 0xFFFFu, record.ratios >> 16);

@@ -62,6 +62,18 @@ void main() {
     float hit_eps = coarse ? LOD_EPS : HIT_EPS;
     float t = ray.t_start;
     vec3 p = ray.start;
+#ifdef QUAD_PROXY
+    // In a quad nothing ties the march to the box: it starts where the ray enters the glyph's
+    // bounding ellipsoid, the glyph scaled by BOX_MARGIN (inside the box; fewer steps). The
+    // box proxy keeps the paper's start on its face.
+    if (v_inside == 0u) {
+        vec3 closest = o + s_closest * d;
+        float to_bound = max(BOX_MARGIN * BOX_MARGIN - dot(closest, closest), 0.0);
+        float s_bound = max(s_closest - sqrt(to_bound) / k, 0.0);
+        t += s_bound;
+        p += s_bound * dir;
+    }
+#endif
     bool hit = false;
     uint steps = 0u;
     for (uint i = 0u; i < max_steps; ++i) {

@@ -43,7 +43,7 @@ void main() {
     // buffer reference).
     uvec4 size_count = p.size_count;
     uint count = size_count.z;
-    uint i = gl_GlobalInvocationID.x;
+    uint i = LINEAR_GROUP * gl_WorkGroupSize.x + gl_LocalInvocationID.x;
     if (i >= count) return;
     Flags visible = p.visible;
     bool was_visible = visible.f[i] != 0u;

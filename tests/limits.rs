@@ -605,3 +605,60 @@ fn frames_runs_say_frames_per_cell() {
     assert!(first.ends_with("3 frames per cell"), "{first}");
     assert!(!first.contains(" s per cell"), "{first}");
 }
+
+/// Compute passes with one invocation per glyph need more than 65,535 work groups (every
+/// device's per-dimension limit) beyond 4,194,240 glyphs: they are dispatched in rows, and the
+/// image is the same as the raster method's (no glyph past the first row of groups lost), with
+/// the validation layer on (a group count over the limit is a validation error).
+#[test]
+fn glyph_counts_beyond_one_dispatch_row() {
+    let d = dir("dispatch_rows");
+    let n: u64 = 65_535 * 64 + 40_000;
+    let scene = d.join("grid.json");
+    std::fs::write(
+        &scene,
+        format!(r#"{{"glyphs": [{{"type": "tensor_grid", "count": {n}, "seed": 3}}]}}"#),
+    )
+    .unwrap();
+    let render = |method: &str, cull: &str| {
+        let png = d.join(format!("{}-{cull}.png", method.replace(':', "_")));
+        let o = bin()
+            .arg("render")
+            .arg(&scene)
+            .args([
+                "--size",
+                "96x96",
+                "--validation",
+                "--method",
+                method,
+                "--cull",
+                cull,
+            ])
+            .arg("--out")
+            .arg(&png)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{method} --cull {cull}: {}", text(&o));
+        let decoder = png::Decoder::new(std::fs::File::open(&png).unwrap());
+        let mut reader = decoder.read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size()];
+        reader.next_frame(&mut buf).unwrap();
+        buf
+    };
+    let want = render("analytic", "none");
+    for (method, cull) in [("splat", "frustum"), ("analytic", "occlusion")] {
+        let got = render(method, cull);
+        let differing = got
+            .chunks(4)
+            .zip(want.chunks(4))
+            .filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 2))
+            .count();
+        // Off the silhouettes the methods agree exactly; a lost row of work groups would
+        // take thousands of glyphs out of a 96×96 image of a dense grid.
+        assert!(
+            differing <= 96 * 96 / 100,
+            "{method} --cull {cull}: {differing} of {} pixels differ from analytic",
+            96 * 96
+        );
+    }
+}

@@ -7,4 +7,8 @@
 // compute stages, and the occlusion test's bounding sphere all use the same box).
 const float BOX_MARGIN = 1.02;
 
+// Compute work groups are dispatched in rows of at most 65,535 (every device's limit per
+// dimension; engine: vk::command::dispatch): the linear number of this group.
+#define LINEAR_GROUP (gl_WorkGroupID.x + gl_WorkGroupID.y * 65535u)
+
 #endif

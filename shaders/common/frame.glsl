@@ -11,6 +11,7 @@ layout(push_constant) uniform Frame {
     vec4 forward;     // xyz unit view direction
     vec4 background;  // rgb background colour, a: pixels per world unit at distance 1
 #ifdef SPLAT_PARAMS
-    SplatParams splat; // the compute visibility path's parameters
+    Instances splat_instances;  // the compute visibility path's records
+    RasterList splat_raster;    // and the glyphs it left to the raster half
 #endif
 } frame;

@@ -1,7 +1,7 @@
 #ifndef COMMON_SPLAT_GLSL
 #define COMMON_SPLAT_GLSL
 // The compute visibility path (`splat`): its per-frame parameters, reached through buffer
-// device addresses (engine: render::splat::SplatParams), and the glyph ray tests it and its
+// push constants and buffer device addresses (engine: render::splat::SplatPush), and the glyph ray tests it and its
 // resolve pass share, so both find the same hit for a pixel.
 #extension GL_EXT_buffer_reference : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
@@ -40,12 +40,13 @@ layout(buffer_reference, std430, buffer_reference_align = 4) buffer Tiles {
     uint t[];
 };
 const uint TILE = 16u;
-layout(buffer_reference, std430, buffer_reference_align = 16) buffer SplatParams {
-    mat4 view_proj;
-    vec4 eye_near;     // xyz eye (relative to the scene origin), w near plane
-    vec4 forward;
+// What the splat pass pushes (engine: render::splat::SplatPush, 128 bytes): uniform values,
+// where loads through a buffer address would be made once per lane on lavapipe.
+struct SplatPush {
+    vec4 row0, row1, row3;  // rows 0, 1, 3 of the view-projection (row3.xyz: unit forward)
+    vec4 eye_near;          // xyz eye (relative to the scene origin), w near plane
     vec4 background;
-    uvec4 size_count;  // width, height, glyph count, largest splatted area (pixels)
+    uvec4 size_count;       // width, height, glyph count, largest splatted area (pixels)
     Instances instances;
     Visibility vis;
     RasterList raster;
@@ -84,18 +85,20 @@ struct SplatView {
 // From the view-projection matrix: clip x = sx·r·(p − eye), clip y = −sy·u·(p − eye),
 // clip w = f·(p − eye), so the ray with f·d = 1 through NDC (x, y) is
 // d = f + x·row0/|row0|² + y·row1/|row1|² (rows of the 3×3 part).
-SplatView splat_view(mat4 view_proj, vec4 eye_near, uvec2 size) {
-    vec3 row0 = vec3(view_proj[0][0], view_proj[1][0], view_proj[2][0]);
-    vec3 row1 = vec3(view_proj[0][1], view_proj[1][1], view_proj[2][1]);
-    vec3 row3 = vec3(view_proj[0][3], view_proj[1][3], view_proj[2][3]);
+SplatView splat_view_rows(vec4 row0, vec4 row1, vec4 row3, vec4 eye_near, uvec2 size) {
     SplatView v;
     v.eye = eye_near.xyz;
     v.near = eye_near.w;
-    v.ray0 = row3;
-    v.ray_dx = row0 / dot(row0, row0);
-    v.ray_dy = row1 / dot(row1, row1);
+    v.ray0 = row3.xyz;
+    v.ray_dx = row0.xyz / dot(row0.xyz, row0.xyz);
+    v.ray_dy = row1.xyz / dot(row1.xyz, row1.xyz);
     v.size = vec2(size);
     return v;
+}
+
+SplatView splat_view(mat4 view_proj, vec4 eye_near, uvec2 size) {
+    mat4 t = transpose(view_proj);
+    return splat_view_rows(t[0], t[1], t[3], eye_near, size);
 }
 
 // The view ray through a pixel centre: world direction whose forward component is 1, so that
@@ -124,8 +127,9 @@ float unit_sphere_entry(vec3 o, vec3 d) {
 #define SPLAT_HIT_EPS 1e-4
 #endif
 
-// The paper's march for the same ray, as `sdf` does it in its box proxy: from where the ray
-// enters the box (1.02 × the radii), steps of f/|d| on f = |q| − 1 (exact sphere tracing in the
+// The paper's march for the same ray: from where the ray enters the glyph's bounding sphere
+// (1.02 × the unit sphere, inside the box the raster methods march from: on average fewer
+// steps, 12 % fewer instructions at 10,000 glyphs), steps of f/|d| on f = |q| − 1 (exact sphere tracing in the
 // unit-sphere frame), stopping at the closest approach (convex glyph), one Newton step after
 // the hit. Returns the ray parameter of the hit (< 0 for a miss) and the steps taken.
 float unit_sphere_march(vec3 o, vec3 d, out uint steps) {
@@ -135,11 +139,8 @@ float unit_sphere_march(vec3 o, vec3 d, out uint steps) {
     float s_closest = -dot(o, d) / a;
     vec3 closest = o + s_closest * d;
     if (dot(closest, closest) > (1.0 + SPLAT_HIT_EPS) * (1.0 + SPLAT_HIT_EPS)) return -1.0;
-    vec3 safe_d = mix(d, vec3(1e-30), equal(d, vec3(0.0)));
-    vec3 ta = (vec3(-BOX_MARGIN) - o) / safe_d;
-    vec3 tb = (vec3(BOX_MARGIN) - o) / safe_d;
-    vec3 tmin = min(ta, tb);
-    float s = max(max(max(tmin.x, tmin.y), tmin.z), 0.0);
+    float to_sphere = max(BOX_MARGIN * BOX_MARGIN - dot(closest, closest), 0.0);
+    float s = max(s_closest - sqrt(to_sphere / a), 0.0);
     float s_end = s_closest + 2.0 * SPLAT_HIT_EPS / k;
     vec3 q = o + s * d;
     bool hit = false;

@@ -99,9 +99,10 @@ impl InstanceBuffer {
 }
 
 /// How instance records are used: vertex input, and where the device has buffer device
-/// addresses also a storage buffer (the compute visibility path, `splat`, reads them that way).
+/// addresses also a storage buffer (the compute visibility path, `splat`, and the occlusion
+/// test read them that way).
 fn instance_usage(ctx: &Context) -> vk::BufferUsageFlags {
-    if ctx.info.compute_visibility {
+    if ctx.info.buffer_device_address {
         vk::BufferUsageFlags::VERTEX_BUFFER
             | vk::BufferUsageFlags::STORAGE_BUFFER
             | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS

@@ -33,14 +33,17 @@ use crate::vk::command::{
 use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline};
 use crate::vk::{Buffer, Context};
 
-/// Per-frame parameters of the splat, compute and resolve passes (`shaders/common/splat.glsl`,
-/// `SplatParams`), written into the command stream each frame.
+/// What the splat pass pushes (`shaders/common/splat.glsl`, `SplatPush`): everything it reads
+/// per frame, in 128 bytes (every device's minimum maxPushConstantsSize, and lavapipe's
+/// maximum). Push constants are uniform loads; read through a buffer address, lavapipe loads
+/// each value once per lane, which was most of a glyph's set-up.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct SplatParams {
-    pub view_proj: [[f32; 4]; 4],
+pub struct SplatPush {
+    /// Rows 0, 1 and 3 of the view-projection matrix (row 2 is constant for the reversed-Z
+    /// infinite projection; row 3's xyz is the unit forward direction).
+    pub view_proj_rows: [[f32; 4]; 3],
     pub eye_near: [f32; 4],
-    pub forward: [f32; 4],
     pub background: [f32; 4],
     /// Width, height, glyph count, largest rectangle (pixels) splatted rather than rasterised.
     pub size_count: [u32; 4],
@@ -65,16 +68,20 @@ struct ResolveFrame {
     tiles: u64,
 }
 
-/// What the raster half pushes: the usual frame constants, then the address of the
-/// parameters.
+/// What the raster half pushes: the usual frame constants, then where its glyphs are (the
+/// records, and the list the splat made).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct SplatFrame {
     frame: FrameConstants,
-    params: u64,
+    instances: u64,
+    raster: u64,
 }
 
 const INDIRECT_BYTES: u64 = 20;
+
+/// Glyphs per compute work group of the splat (one per invocation: shaders/ellipsoid_splat.comp).
+const GLYPHS_PER_GROUP: u32 = 64;
 
 pub struct SplatPass {
     pub settings: SplatSettings,
@@ -82,7 +89,6 @@ pub struct SplatPass {
     resolve: Pipeline,
     raster: Pipeline,
     quad_indices: Buffer,
-    params: Buffer,
     visibility: Buffer,
     tiles: Buffer,
     raster_list: Buffer,
@@ -113,6 +119,13 @@ fn tile_buffer(ctx: &Arc<Context>, size: (u32, u32)) -> Result<Buffer> {
 }
 
 fn visibility_buffer(ctx: &Arc<Context>, size: (u32, u32)) -> Result<Buffer> {
+    // The splat hands a rectangle's first pixel to its lanes as x | y << 16.
+    if size.0 > u16::MAX as u32 || size.1 > u16::MAX as u32 {
+        return Err(Error::Usage(format!(
+            "method splat draws images of at most 65535 pixels per side, not {}x{}",
+            size.0, size.1
+        )));
+    }
     Buffer::new(
         ctx,
         "splat visibility buffer",
@@ -132,8 +145,8 @@ impl SplatPass {
     ) -> Result<Self> {
         if !ctx.info.compute_visibility {
             return Err(Error::MissingFeature(format!(
-                "method splat needs bufferDeviceAddress, shaderInt64, shaderFloat64 and \
-                 shaderBufferInt64Atomics (device {})",
+                "method splat needs bufferDeviceAddress, shaderInt64, shaderFloat64, \
+                 shaderBufferInt64Atomics and subgroup shuffles in compute shaders (device {})",
                 ctx.info.name
             )));
         }
@@ -147,7 +160,7 @@ impl SplatPass {
             &format!("splat: {label}"),
             "ellipsoid_splat.comp",
             &defines,
-            8,
+            std::mem::size_of::<SplatPush>() as u32,
             &[],
         )?;
         let resolve_push = std::mem::size_of::<ResolveFrame>() as u32;
@@ -205,13 +218,6 @@ impl SplatPass {
             bytemuck::cast_slice(&QUAD_INDICES),
             vk::BufferUsageFlags::INDEX_BUFFER,
         )?;
-        let params = Buffer::new(
-            ctx,
-            "splat parameters",
-            std::mem::size_of::<SplatParams>() as u64,
-            storage_usage(),
-            MemoryLocation::GpuOnly,
-        )?;
         let raster_list = Buffer::new(
             ctx,
             "splat raster list",
@@ -225,7 +231,6 @@ impl SplatPass {
             resolve,
             raster,
             quad_indices,
-            params,
             visibility: visibility_buffer(ctx, size)?,
             tiles: tile_buffer(ctx, size)?,
             raster_list,
@@ -245,18 +250,15 @@ impl SplatPass {
 
     /// Device bytes this method adds to the records: per pixel and shared.
     pub fn extra_bytes(&self) -> (u64, u64) {
-        (
-            8,
-            self.raster_list.size + self.params.size + self.tiles.size,
-        )
+        (8, self.raster_list.size + self.tiles.size)
     }
 
-    fn params(&self, frame: &FrameConstants, glyphs: &InstanceBuffer) -> SplatParams {
+    fn push(&self, frame: &FrameConstants, glyphs: &InstanceBuffer) -> SplatPush {
         let (w, h) = self.size;
-        SplatParams {
-            view_proj: frame.view_proj,
+        let vp = glam::Mat4::from_cols_array_2d(&frame.view_proj);
+        SplatPush {
+            view_proj_rows: [vp.row(0).into(), vp.row(1).into(), vp.row(3).into()],
             eye_near: frame.eye_near,
-            forward: frame.forward,
             background: frame.background,
             size_count: [w, h, glyphs.count, self.settings.max_area_px],
             instances: glyphs.buffer.device_address(),
@@ -288,8 +290,6 @@ impl SplatPass {
         );
         fill_buffer(ctx, cmd, &self.visibility, 0);
         fill_buffer(ctx, cmd, &self.tiles, 0);
-        let params = self.params(frame, glyphs);
-        update_buffer(ctx, cmd, &self.params, bytemuck::bytes_of(&params));
         let indirect: [u32; 5] = [QUAD_INDICES.len() as u32, 0, 0, 0, 0];
         update_buffer(ctx, cmd, &self.raster_list, bytemuck::cast_slice(&indirect));
         memory_barrier(
@@ -301,8 +301,8 @@ impl SplatPass {
                 A::SHADER_STORAGE_READ | A::SHADER_STORAGE_WRITE,
             ),
         );
-        bind_compute(ctx, cmd, &self.splat, &self.params.device_address());
-        dispatch(ctx, cmd, glyphs.count.div_ceil(64));
+        bind_compute(ctx, cmd, &self.splat, &self.push(frame, glyphs));
+        dispatch(ctx, cmd, glyphs.count.div_ceil(GLYPHS_PER_GROUP));
         memory_barrier(
             ctx,
             cmd,
@@ -339,7 +339,8 @@ impl SplatPass {
         draw_vertices_instanced(ctx, cmd, 6, tile_count(self.size));
         let push = SplatFrame {
             frame: *frame,
-            params: self.params.device_address(),
+            instances: glyphs.buffer.device_address(),
+            raster: self.raster_list.device_address(),
         };
         bind_pipeline(ctx, cmd, &self.raster, &push);
         draw_indexed_indirect(

@@ -176,6 +176,25 @@ mod tests {
         assert!((d - DVec3::new(0., 0., -1.)).length() < 1e-12);
     }
 
+    /// The splat pushes rows 0, 1 and 3 of the matrix and takes row 3's xyz as the unit
+    /// forward direction (clip w = view distance): the frame's `forward`, bit for bit.
+    #[test]
+    fn clip_w_row_is_the_forward_direction() {
+        let c = Camera::new(
+            DVec3::new(3., -2., 7.),
+            DVec3::new(0.4, 0.1, -1.),
+            DVec3::new(0.2, 1., 0.1),
+            48.0,
+        )
+        .unwrap();
+        let k = FrameConstants::new(&c, DVec3::new(1., 1., 1.), 0.05, (500, 300), [0.; 3]);
+        let row3 = Mat4::from_cols_array_2d(&k.view_proj).row(3);
+        assert_eq!(
+            row3.truncate().to_array(),
+            [k.forward[0], k.forward[1], k.forward[2]]
+        );
+    }
+
     #[test]
     fn projection_matches_the_ray_contract() {
         let c = Camera::new(

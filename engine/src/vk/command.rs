@@ -310,9 +310,26 @@ pub fn dispatch(ctx: &Context, cmd: vk::CommandBuffer, groups: u32) {
     if groups == 0 {
         return;
     }
+    // Every device takes 65,535 groups per dimension (the spec's minimum of
+    // maxComputeWorkGroupCount); more go into rows of that many, and the shaders number the
+    // groups as x + y·65535 (common/config.glsl: linear_group) and skip those past the end.
+    let (x, y) = dispatch_grid(groups);
     // SAFETY: cmd is recording outside a render pass with a compute pipeline bound.
-    unsafe { ctx.device.cmd_dispatch(cmd, groups, 1, 1) };
+    unsafe { ctx.device.cmd_dispatch(cmd, x, y, 1) };
 }
+
+/// Groups per dimension for `groups` linearly numbered work groups: at most
+/// [`MAX_GROUPS_PER_DIMENSION`] in x, as many rows as needed in y.
+pub fn dispatch_grid(groups: u32) -> (u32, u32) {
+    (
+        groups.min(MAX_GROUPS_PER_DIMENSION),
+        groups.div_ceil(MAX_GROUPS_PER_DIMENSION),
+    )
+}
+
+/// What every Vulkan device supports per dispatch dimension (maxComputeWorkGroupCount's
+/// required minimum); `shaders/common/config.glsl` uses the same number.
+pub const MAX_GROUPS_PER_DIMENSION: u32 = 65_535;
 
 /// Fills a whole buffer with a repeated 32-bit value (outside a render pass).
 pub fn fill_buffer(ctx: &Context, cmd: vk::CommandBuffer, buffer: &super::Buffer, value: u32) {

@@ -56,6 +56,14 @@ pub struct DeviceInfo {
     /// (`--cull occlusion`) needs. Optional.
     #[serde(skip)]
     pub occlusion_culling: bool,
+    /// Buffer device addresses, 64-bit integers and floats and 64-bit storage-buffer atomics,
+    /// enabled together (what `splat` and `--cull occlusion` build on). Optional.
+    #[serde(skip)]
+    pub buffer_device_address: bool,
+    /// Subgroup shuffles in compute shaders (Vulkan 1.1 core, optional): the splat hands each
+    /// glyph's set-up to the lanes that test its pixels with them.
+    #[serde(skip)]
+    pub subgroup_shuffle: bool,
 }
 
 impl DeviceInfo {
@@ -187,7 +195,7 @@ impl Context {
                     device: device.clone(),
                     physical_device: candidate.physical,
                     debug_settings: Default::default(),
-                    buffer_device_address: candidate.info.compute_visibility,
+                    buffer_device_address: candidate.info.buffer_device_address,
                     allocation_sizes: Default::default(),
                 });
                 let allocator = match allocator {
@@ -350,7 +358,8 @@ impl Context {
             .vk_call("vkCreateDevice")?;
         let mut chosen = chosen;
         chosen.info.pipeline_statistics = stats;
-        chosen.info.compute_visibility = visibility;
+        chosen.info.buffer_device_address = visibility;
+        chosen.info.compute_visibility = visibility && chosen.info.subgroup_shuffle;
         chosen.info.occlusion_culling = visibility && first_instance;
         Ok((chosen, device, family))
     }
@@ -450,9 +459,11 @@ impl Drop for Context {
 fn describe(instance: &ash::Instance, physical: vk::PhysicalDevice) -> Candidate {
     let mut driver = vk::PhysicalDeviceDriverProperties::default();
     let mut maintenance3 = vk::PhysicalDeviceMaintenance3Properties::default();
+    let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
     let mut props2 = vk::PhysicalDeviceProperties2::default()
         .push_next(&mut driver)
-        .push_next(&mut maintenance3);
+        .push_next(&mut maintenance3)
+        .push_next(&mut subgroup);
     // SAFETY: query into structs alive for the call.
     unsafe { instance.get_physical_device_properties2(physical, &mut props2) };
     let props = props2.properties;
@@ -521,6 +532,13 @@ fn describe(instance: &ash::Instance, physical: vk::PhysicalDevice) -> Candidate
             pipeline_statistics: false,
             compute_visibility: false,
             occlusion_culling: false,
+            buffer_device_address: false,
+            subgroup_shuffle: subgroup
+                .supported_stages
+                .contains(vk::ShaderStageFlags::COMPUTE)
+                && subgroup
+                    .supported_operations
+                    .contains(vk::SubgroupFeatureFlags::SHUFFLE),
         },
         rank,
         queue_family: chosen.map(|(i, _)| *i),
