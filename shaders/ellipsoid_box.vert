@@ -64,7 +64,7 @@ void main() {
     v_color = in_color.rgb;
     v_forward_local = Rt * frame.forward.xyz;
     v_inside = inside ? 1u : 0u;
-    v_size_px = max(max(radii.x, radii.y), radii.z) * frame.background.a
+    v_size_px = max(max(radii.x, radii.y), radii.z) * frame.pixels_per_unit
                 / max(length(eye_local), 1e-30);
 #ifdef DEBUG_OUTPUTS
     v_to_world = R;

@@ -125,8 +125,8 @@ void main() {
         rect = vec4(Bu - hu, Bv - hv, Bu + hu, Bv + hv) / A;
         // A fraction of a pixel of slack for the fragment tests' own rounding (and the SDF's
         // hit tolerance, 1e-4 of the glyph's size) at the silhouette.
-        // (one pixel is |row0| / a of NDC x and |row1| / a of y, a = background.a).
-        vec2 pixel = vec2(length(row0), length(row1)) / max(frame.background.a, 1e-30);
+        // (one pixel is |row0| / a of NDC x and |row1| / a of y, a = pixels_per_unit).
+        vec2 pixel = vec2(length(row0), length(row1)) / max(frame.pixels_per_unit, 1e-30);
         vec2 pad = (rect.zw - rect.xy) * 1e-3 + 0.1 * pixel;
         rect += vec4(-pad, pad);
     }
@@ -150,7 +150,7 @@ void main() {
     v_color = in_color.rgb;
     v_forward_local = Rt * f;
     v_inside = near_cut ? 1u : 0u;
-    v_size_px = max(max(radii.x, radii.y), radii.z) * frame.background.a
+    v_size_px = max(max(radii.x, radii.y), radii.z) * frame.pixels_per_unit
                 / max(length(eye_local), 1e-30);
 #ifdef DEBUG_OUTPUTS
     v_to_world = R;

@@ -8,8 +8,9 @@
 layout(push_constant) uniform Frame {
     mat4 view_proj;   // reversed-Z, infinite far plane: depth = near / view distance
     vec4 eye_near;    // xyz eye, w near-plane distance
-    vec4 forward;     // xyz unit view direction
-    vec4 background;  // rgb background colour, a: pixels per world unit at distance 1
+    vec3 forward;     // unit view direction
+    float pixels_per_unit;  // pixels per world unit at distance 1 along it
+    vec4 background;  // rgb background colour
 #ifdef SPLAT_PARAMS
     Instances splat_instances;  // the compute visibility path's records
     RasterList splat_raster;    // and the glyphs it left to the raster half

@@ -245,7 +245,7 @@ impl OcclusionCuller {
         CullParams {
             view_proj: frame.view_proj,
             eye_near: frame.eye_near,
-            forward: frame.forward,
+            forward: [frame.forward[0], frame.forward[1], frame.forward[2], 0.0],
             size_count: [w, h, self.count, self.levels.len() as u32],
             level,
             src: glyphs.buffer.device_address(),

@@ -127,10 +127,12 @@ pub struct FrameConstants {
     pub view_proj: [[f32; 4]; 4],
     /// xyz: eye relative to the scene origin; w: near-plane distance.
     pub eye_near: [f32; 4],
-    /// xyz: unit forward; w: unused.
-    pub forward: [f32; 4],
-    /// rgb: background colour; a: pixels per world unit at distance 1 along the view
-    /// direction (H/2 / tan(fov/2)), for level of detail by projected size.
+    /// Unit forward (view) direction.
+    pub forward: [f32; 3],
+    /// Pixels per world unit at distance 1 along the view direction (H/2 / tan(fov/2)): the
+    /// level of detail by projected size divides by the distance.
+    pub pixels_per_unit: f32,
+    /// rgb: background colour; a: 1.
     pub background: [f32; 4],
 }
 
@@ -149,13 +151,10 @@ impl FrameConstants {
                 .view_proj(origin, near, size.0, size.1)
                 .to_cols_array_2d(),
             eye_near: Vec4::new(eye.x, eye.y, eye.z, near as f32).to_array(),
-            forward: [f.x as f32, f.y as f32, f.z as f32, 0.0],
-            background: [
-                background[0],
-                background[1],
-                background[2],
-                (size.1 as f64 * 0.5 / (camera.fov_y_deg.to_radians() * 0.5).tan()) as f32,
-            ],
+            forward: [f.x as f32, f.y as f32, f.z as f32],
+            pixels_per_unit: (size.1 as f64 * 0.5 / (camera.fov_y_deg.to_radians() * 0.5).tan())
+                as f32,
+            background: [background[0], background[1], background[2], 1.0],
         }
     }
 }
@@ -174,6 +173,19 @@ mod tests {
             + c.ray(256., 256., 512, 512))
         .normalize();
         assert!((d - DVec3::new(0., 0., -1.)).length() < 1e-12);
+    }
+
+    /// The push-constant block as `shaders/common/frame.glsl` lays it out (std430): the vec3
+    /// `forward` and the float after it share one 16-byte slot; the splat's raster half appends
+    /// two addresses and must stay within 128 bytes.
+    #[test]
+    fn frame_constants_match_the_glsl_block() {
+        use std::mem::{offset_of, size_of};
+        assert_eq!(offset_of!(FrameConstants, eye_near), 64);
+        assert_eq!(offset_of!(FrameConstants, forward), 80);
+        assert_eq!(offset_of!(FrameConstants, pixels_per_unit), 92);
+        assert_eq!(offset_of!(FrameConstants, background), 96);
+        assert_eq!(size_of::<FrameConstants>(), 112);
     }
 
     /// The splat pushes rows 0, 1 and 3 of the matrix and takes row 3's xyz as the unit
