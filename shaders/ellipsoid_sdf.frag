@@ -46,9 +46,9 @@ void main() {
     vec3 o = ray.start * inv_r;
     vec3 d = dir * inv_r;
     float s_closest = max(-dot(o, d) / (k * k), 0.0);
+    vec3 closest = o + s_closest * d;
     float t_end;
     if (EARLY_MISS == 1u && v_inside == 0u) {
-        vec3 closest = o + s_closest * d;
         if (dot(closest, closest) > (1.0 + HIT_EPS) * (1.0 + HIT_EPS)) discard;
         t_end = ray.t_start + s_closest + 2.0 * HIT_EPS / k;
     } else {
@@ -67,7 +67,6 @@ void main() {
     // bounding ellipsoid, the glyph scaled by BOX_MARGIN (inside the box; fewer steps). The
     // box proxy keeps the paper's start on its face.
     if (v_inside == 0u) {
-        vec3 closest = o + s_closest * d;
         float to_bound = max(BOX_MARGIN * BOX_MARGIN - dot(closest, closest), 0.0);
         float s_bound = max(s_closest - sqrt(to_bound) / k, 0.0);
         t += s_bound;

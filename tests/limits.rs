@@ -8,7 +8,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use common::bin;
+use common::{bin, read_png};
 
 fn dir(name: &str) -> PathBuf {
     let d = PathBuf::from(concat!(
@@ -35,6 +35,25 @@ fn fails(o: &Output, code: i32, needle: &str) {
         "debug text: {t}"
     );
     assert!(t.contains(needle), "expected {needle:?} in: {t}");
+}
+
+/// The smallest real bench (8 bare boxes, 16×16, `frames` timed frames), writing to `out`.
+fn tiny_bench(frames: &str, out: &Path) -> Command {
+    let mut cmd = bin();
+    cmd.arg("bench")
+        .args(["--methods", "boxes", "--counts", "8", "--frames", frames])
+        .args([
+            "--size",
+            "16x16",
+            "--warmup-frames",
+            "0",
+            "--rounds",
+            "1",
+            "--quiet",
+        ])
+        .arg("--out")
+        .arg(out);
+    cmd
 }
 
 fn bench(args: &[&str]) -> Output {
@@ -360,22 +379,7 @@ fn a_full_disk_leaves_no_partial_output() {
         // same 4 KiB that are left: each fails naming a file, and whatever it did write is
         // whole (a summary that parses), never a truncated or temporary file.
         let bench_out = mnt.join("bench");
-        let b = bin()
-            .arg("bench")
-            .args([
-                "--methods",
-                "boxes",
-                "--counts",
-                "8",
-                "--frames",
-                "2",
-                "--size",
-                "16x16",
-            ])
-            .args(["--warmup-frames", "0", "--rounds", "1", "--quiet", "--out"])
-            .arg(&bench_out)
-            .output()
-            .unwrap();
+        let b = tiny_bench("2", &bench_out).output().unwrap();
         let bench_files: Vec<PathBuf> = std::fs::read_dir(&bench_out)
             .map(|r| r.map(|e| e.unwrap().path()).collect())
             .unwrap_or_default();
@@ -583,22 +587,7 @@ fn host_memory_follows_the_gpu_records() {
 #[test]
 fn frames_runs_say_frames_per_cell() {
     let out = dir("frames-table");
-    let o = bin()
-        .arg("bench")
-        .args([
-            "--methods",
-            "boxes",
-            "--counts",
-            "8",
-            "--frames",
-            "3",
-            "--size",
-            "16x16",
-        ])
-        .args(["--warmup-frames", "0", "--rounds", "1", "--quiet", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = tiny_bench("3", &out).output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
     let table = std::fs::read_to_string(out.join("table.md")).unwrap();
     let first = table.lines().next().unwrap();
@@ -639,11 +628,7 @@ fn glyph_counts_beyond_one_dispatch_row() {
             .output()
             .unwrap();
         assert!(o.status.success(), "{method} --cull {cull}: {}", text(&o));
-        let decoder = png::Decoder::new(std::fs::File::open(&png).unwrap());
-        let mut reader = decoder.read_info().unwrap();
-        let mut buf = vec![0; reader.output_buffer_size()];
-        reader.next_frame(&mut buf).unwrap();
-        buf
+        read_png(&png).rgba
     };
     let want = render("analytic", "none");
     for (method, cull) in [("splat", "frustum"), ("analytic", "occlusion")] {

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 /// Longest a single viewer run may take (lavapipe with validation, two busy cores).
 const RUN_TIMEOUT: Duration = Duration::from_secs(300);
 
-use common::bin;
+use common::{bin, read_png, Png};
 
 fn out_dir(test: &str) -> PathBuf {
     let dir = PathBuf::from(concat!(
@@ -134,26 +134,6 @@ fn grid_scene(dir: &Path) -> PathBuf {
     )
     .unwrap();
     path
-}
-
-struct Png {
-    width: u32,
-    height: u32,
-    rgba: Vec<u8>,
-}
-
-fn read_png(path: &Path) -> Png {
-    let decoder = png::Decoder::new(std::fs::File::open(path).unwrap());
-    let mut reader = decoder.read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    assert_eq!(info.color_type, png::ColorType::Rgba, "{}", path.display());
-    buf.truncate(info.buffer_size());
-    Png {
-        width: info.width,
-        height: info.height,
-        rgba: buf,
-    }
 }
 
 /// Coverage IoU of two images against the background (pixels that differ from it).

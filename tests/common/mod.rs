@@ -9,7 +9,7 @@
 //! the engine's unit tests; a bug shared by the two copies would not be caught here.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
 
@@ -294,4 +294,25 @@ pub fn save_for_inspection(img: &RenderedImage, name: &str) -> PathBuf {
     let path = dir.join(format!("{name}.png"));
     let _ = img.save_png(&path);
     path
+}
+
+/// An RGBA8 image read back from a PNG the CLI wrote.
+pub struct Png {
+    pub width: u32,
+    pub height: u32,
+    pub rgba: Vec<u8>,
+}
+
+pub fn read_png(path: &Path) -> Png {
+    let decoder = png::Decoder::new(std::fs::File::open(path).unwrap());
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgba, "{}", path.display());
+    buf.truncate(info.buffer_size());
+    Png {
+        width: info.width,
+        height: info.height,
+        rgba: buf,
+    }
 }
