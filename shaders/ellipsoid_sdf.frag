@@ -8,6 +8,10 @@
 //            of f/k never overshoots; it is exact sphere tracing of the unit sphere.
 //   BOUND 1, "lipschitz": the paper's f·min(radii), valid in every direction; thin glyphs then
 //            take very many steps.
+//   BOUND 2, "segment": the bound of the segment ahead along this ray (segment tracing, Galin
+//            et al. 2020): f is convex along every ray, so from outside the rate of change at
+//            the current point bounds it up to the surface. Quadratic convergence where the
+//            others crawl: a ray grazing the silhouette takes ~10 steps, not ~90.
 #include "common/frame.glsl"
 #include "common/shading.glsl"
 #include "common/box_ray.glsl"
@@ -15,7 +19,7 @@
 layout(constant_id = 0) const uint MAX_STEPS = 96u;
 layout(constant_id = 1) const float HIT_EPS = 1e-4;     // in units of the glyph's own size
 layout(constant_id = 2) const uint NORMALS = 0u;        // 0 analytic gradient, 1 central diffs
-layout(constant_id = 3) const uint BOUND = 0u;          // 0 directional, 1 lipschitz (paper)
+layout(constant_id = 3) const uint BOUND = 0u;          // 0 directional, 1 lipschitz (paper), 2 segment
 layout(constant_id = 4) const uint REFINE = 1u;         // 1: one Newton step after the hit
 layout(constant_id = 5) const uint EARLY_MISS = 1u;     // 1: stop at the ray's closest approach
 // Level of detail: glyphs whose largest radius is under LOD_PX pixels on screen march with
@@ -37,6 +41,7 @@ void main() {
     vec3 dir = ray.dir;
     vec3 inv_r = 1.0 / v_radii;
     float k = length(dir * inv_r);
+    float inv_k = 1.0 / k;
     float r_min = min(min(v_radii.x, v_radii.y), v_radii.z);
 
     // The march ends where the ray is nearest the glyph's centre in the unit-sphere frame: a
@@ -45,12 +50,12 @@ void main() {
     // silhouette take many ever-shorter steps, and on SIMD hardware a whole block waits for them.
     vec3 o = ray.start * inv_r;
     vec3 d = dir * inv_r;
-    float s_closest = max(-dot(o, d) / (k * k), 0.0);
+    float s_closest = max(-dot(o, d) * inv_k * inv_k, 0.0);
     vec3 closest = o + s_closest * d;
     float t_end;
     if (EARLY_MISS == 1u && v_inside == 0u) {
         if (dot(closest, closest) > (1.0 + HIT_EPS) * (1.0 + HIT_EPS)) discard;
-        t_end = ray.t_start + s_closest + 2.0 * HIT_EPS / k;
+        t_end = ray.t_start + s_closest + 2.0 * HIT_EPS * inv_k;
     } else {
         t_end = box_exit(ray);
     }
@@ -60,53 +65,67 @@ void main() {
     bool coarse = LOD_PX > 0.0 && v_size_px < LOD_PX;
     uint max_steps = coarse ? LOD_STEPS : MAX_STEPS;
     float hit_eps = coarse ? LOD_EPS : HIT_EPS;
+    // The march runs in the unit-sphere frame (q = Λ⁻¹p), where f is |q| − 1: no per-step
+    // scaling, and the step's division by k is a multiplication (sqrt and divide are the slow
+    // instructions of a CPU rasterizer's step).
     float t = ray.t_start;
-    vec3 p = ray.start;
+    vec3 q = o;
 #ifdef QUAD_PROXY
     // In a quad nothing ties the march to the box: it starts where the ray enters the glyph's
     // bounding ellipsoid, the glyph scaled by BOX_MARGIN (inside the box; fewer steps). The
     // box proxy keeps the paper's start on its face.
     if (v_inside == 0u) {
         float to_bound = max(BOX_MARGIN * BOX_MARGIN - dot(closest, closest), 0.0);
-        float s_bound = max(s_closest - sqrt(to_bound) / k, 0.0);
+        float s_bound = max(s_closest - sqrt(to_bound) * inv_k, 0.0);
         t += s_bound;
-        p += s_bound * dir;
+        q += s_bound * d;
     }
 #endif
     bool hit = false;
     uint steps = 0u;
     for (uint i = 0u; i < max_steps; ++i) {
-        float f = sdf_unit(p, inv_r);
+        float f = length(q) - 1.0;
         steps = i + 1u;
         if (abs(f) < hit_eps) {
             hit = true;
             break;
         }
         // abs(): from inside the glyph (eye within it) march forward to the exit surface.
-        float step_len = BOUND == 0u ? abs(f) / k : abs(f) * r_min;
+        float step_len;
+        if (BOUND == 2u) {
+            // Local bound: |q(t)| is convex in t, so ahead of the ray's closest approach its
+            // rate of change only falls; from outside, the rate here bounds the rest of the
+            // way to the surface (a Newton step, which cannot pass it). Inside, where the rate
+            // grows towards the exit, the directional bound k.
+            float rate = -dot(q, d) / (f + 1.0);
+            step_len = f > 0.0 ? f / max(rate, 1e-7 * k) : -f * inv_k;
+        } else {
+            step_len = BOUND == 0u ? abs(f) * inv_k : abs(f) * r_min;
+        }
         t += step_len;
         if (t > t_end) break;
-        p += step_len * dir;
+        q += step_len * d;
     }
     if (!hit) discard;
 
     // Sphere tracing stops up to HIT_EPS short of the surface, which at grazing angles is a long
-    // way along the ray. One Newton step on f along the ray removes most of that: |Λ⁻¹p(t)| is
+    // way along the ray. One Newton step on f along the ray removes most of that: |q(t)| is
     // convex in t, so from outside the step cannot pass the surface.
     if (REFINE == 1u) {
-        vec3 q = p * inv_r;
-        float slope = dot(q, dir * inv_r) / length(q);   // d f / d t
-        float f = length(q) - 1.0;
+        float q_len = length(q);
+        float slope = dot(q, d) / q_len;   // d f / d t
+        float f = q_len - 1.0;
         if (abs(slope) > 1e-6 * k) {
-            float dt = clamp(-f / slope, -4.0 * HIT_EPS / k, 4.0 * HIT_EPS / k);
+            float dt = clamp(-f / slope, -4.0 * HIT_EPS * inv_k, 4.0 * HIT_EPS * inv_k);
             t += dt;
-            p += dt * dir;
+            q += dt * d;
         }
     }
+    vec3 p = q * v_radii;
 
     vec3 n;
     if (NORMALS == 0u) {
-        n = p * inv_r * inv_r;  // ∇|Λ⁻¹p| ∝ Λ⁻²p
+        n = q * inv_r;  // ∇|Λ⁻¹p| ∝ Λ⁻²p = Λ⁻¹q
     } else {
         float h = 1e-3 * r_min;
         n = vec3(

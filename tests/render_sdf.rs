@@ -34,7 +34,8 @@ struct Report {
     iou: f64,
 }
 
-/// Checks the scene with the SDF method, the exact analytic method (each in both proxies), and
+/// Checks the scene with the SDF method, the exact analytic method (each in both proxies; the
+/// SDF also as the paper marches it, `sdf:proxy=box`), and
 /// both compute visibility paths (`splat`, `splat:march=sdf`), against the same CPU ray caster.
 fn check(name: &str, json: &str) -> Report {
     let sdf = check_method(name, json, Method::Sdf(SdfSettings::default()));
@@ -43,8 +44,15 @@ fn check(name: &str, json: &str) -> Report {
         json,
         "analytic".parse().unwrap(),
     );
+    // The same march in the box proxy (its default bound is the paper's sphere tracing,
+    // checked on its own below).
     let sdf_box = check_method(
         &format!("{name}_sdf_box"),
+        json,
+        "sdf:proxy=box:bound=segment".parse().unwrap(),
+    );
+    check_method(
+        &format!("{name}_sdf_paper"),
         json,
         "sdf:proxy=box".parse().unwrap(),
     );

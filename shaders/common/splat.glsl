@@ -127,14 +127,22 @@ float unit_sphere_entry(vec3 o, vec3 d) {
 #define SPLAT_HIT_EPS 1e-4
 #endif
 
+#ifndef SPLAT_MARCH_BOUND
+#define SPLAT_MARCH_BOUND 2  // as ellipsoid_sdf.frag's BOUND: 0 directional, 2 segment
+#endif
+
 // The paper's march for the same ray: from where the ray enters the glyph's bounding sphere
 // (1.02 × the unit sphere, inside the box the raster methods march from: on average fewer
-// steps, 12 % fewer instructions at 10,000 glyphs), steps of f/|d| on f = |q| − 1 (exact sphere tracing in the
-// unit-sphere frame), stopping at the closest approach (convex glyph), one Newton step after
-// the hit. Returns the ray parameter of the hit (< 0 for a miss) and the steps taken.
+// steps, 12 % fewer instructions at 10,000 glyphs), steps on f = |q| − 1 in the unit-sphere
+// frame, stopping at the closest approach (convex glyph), one Newton step after the hit.
+// The step's bound is ellipsoid_sdf.frag's: f/|d| (directional, exact sphere tracing of the
+// unit sphere) or f over the rate of change of f here (segment: f is convex along the ray, so
+// that rate bounds the rest of the way to the surface). Returns the ray parameter of the hit
+// (< 0 for a miss) and the steps taken.
 float unit_sphere_march(vec3 o, vec3 d, out uint steps) {
     steps = 0u;
     float k = length(d);
+    float inv_k = 1.0 / k;  // steps multiply by it: a divide is one of the slow instructions
     float a = k * k;
     float s_closest = -dot(o, d) / a;
     vec3 closest = o + s_closest * d;
@@ -151,7 +159,14 @@ float unit_sphere_march(vec3 o, vec3 d, out uint steps) {
             hit = true;
             break;
         }
-        float step_len = abs(f) / k;
+#if SPLAT_MARCH_BOUND == 2
+        // From outside (always, but for the eye within the bounding sphere's margin): the
+        // rate at this point; inside, the directional bound.
+        float rate = -dot(q, d) / (f + 1.0);
+        float step_len = f > 0.0 ? f / max(rate, 1e-7 * k) : -f * inv_k;
+#else
+        float step_len = abs(f) * inv_k;
+#endif
         s += step_len;
         if (s > s_end) break;
         q += step_len * d;

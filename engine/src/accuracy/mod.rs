@@ -45,8 +45,8 @@ impl Truth {
 
 /// The methods and settings `accuracy` compares unless told otherwise.
 pub const DEFAULT_METHODS: &str = "poly100,poly200,poly724,analytic:proxy=box,analytic,\
-sdf:proxy=box,sdf,sdf:steps=16,sdf:steps=32,sdf:eps=1e-3,sdf:eps=1e-2,sdf:normals=central,sdf:refine=none,sdf:miss=march,\
-sdf:bound=lipschitz,sdf:bound=lipschitz:steps=1000,splat,splat:march=sdf,splat:max=1";
+sdf:proxy=box,sdf,sdf:bound=directional,sdf:steps=16,sdf:steps=32,sdf:eps=1e-3,sdf:eps=1e-2,sdf:normals=central,sdf:refine=none,sdf:miss=march,\
+sdf:bound=lipschitz,sdf:bound=lipschitz:steps=1000,splat,splat:march=sdf,splat:march=sdf:bound=directional,splat:max=1";
 
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct MeanMax {

@@ -21,6 +21,20 @@ pub enum DistanceBound {
     Directional,
     /// The paper's bound: unit-sphere SDF times the smallest radius.
     Lipschitz,
+    /// The bound of the segment ahead along the ray (segment tracing, Galin et al. 2020): the
+    /// SDF's rate of change at the current point, valid up to the surface because the
+    /// ellipsoid's SDF is convex along every ray.
+    Segment,
+}
+
+impl DistanceBound {
+    pub fn name(self) -> &'static str {
+        match self {
+            DistanceBound::Directional => "directional",
+            DistanceBound::Lipschitz => "lipschitz",
+            DistanceBound::Segment => "segment",
+        }
+    }
 }
 
 /// The rasterised shape that stands in for a glyph and launches its fragment shader.
@@ -73,30 +87,42 @@ pub struct SdfSettings {
 
 impl Default for SdfSettings {
     fn default() -> Self {
-        SdfSettings {
-            max_steps: 96,
-            hit_eps: 1e-4,
-            normals: NormalMethod::Analytic,
-            bound: DistanceBound::Directional,
-            refine: true,
-            early_miss: true,
-            lod_px: 0.0,
-            proxy: Proxy::default(),
-        }
+        SdfSettings::defaults_for(Proxy::default())
     }
 }
 
 impl SdfSettings {
+    /// The defaults with a given proxy. The bound: `segment` in quads (fewer steps and a
+    /// closer silhouette than `directional`, README "Accuracy"); the box proxy keeps classic
+    /// sphere tracing (`directional`), so that `sdf:proxy=box` stays the paper's experiment
+    /// as published and as measured since the first release.
+    pub fn defaults_for(proxy: Proxy) -> Self {
+        SdfSettings {
+            max_steps: 96,
+            hit_eps: 1e-4,
+            normals: NormalMethod::Analytic,
+            bound: match proxy {
+                Proxy::Box => DistanceBound::Directional,
+                Proxy::Quad => DistanceBound::Segment,
+            },
+            refine: true,
+            early_miss: true,
+            lod_px: 0.0,
+            proxy,
+        }
+    }
+
     /// Parses `key=value` pairs separated by `:` (the part after `sdf:` in a method name), e.g.
     /// `steps=32:eps=1e-3:normals=central:bound=lipschitz:refine=none:miss=march`.
     /// Unnamed keys keep their defaults.
     pub fn parse(opts: &str) -> Result<Self, Error> {
         let mut s = SdfSettings::default();
+        let mut bound = None;
         for pair in opts.split(':').filter(|p| !p.is_empty()) {
             let bad = || {
                 Error::Usage(format!(
                     "sdf setting {pair:?}: expected steps=N (1..=100000), eps=X (0 < X < 1), \
-                     normals=analytic|central, bound=directional|lipschitz, \
+                     normals=analytic|central, bound=directional|lipschitz|segment, \
                      refine=newton|none, miss=closest|march, lod=PIXELS (0..=1000000), \
                      proxy=box|quad"
                 ))
@@ -125,11 +151,12 @@ impl SdfSettings {
                     }
                 }
                 "bound" => {
-                    s.bound = match v {
+                    bound = Some(match v {
                         "directional" => DistanceBound::Directional,
                         "lipschitz" => DistanceBound::Lipschitz,
+                        "segment" => DistanceBound::Segment,
                         _ => return Err(bad()),
-                    }
+                    })
                 }
                 "refine" => {
                     s.refine = match v {
@@ -156,6 +183,8 @@ impl SdfSettings {
                 _ => return Err(bad()),
             }
         }
+        // Unnamed, the bound is the default of the chosen proxy.
+        s.bound = bound.unwrap_or(SdfSettings::defaults_for(s.proxy).bound);
         Ok(s)
     }
 
@@ -174,10 +203,7 @@ impl SdfSettings {
                 NormalMethod::Analytic => "analytic",
                 NormalMethod::CentralDifferences => "central",
             },
-            match self.bound {
-                DistanceBound::Directional => "directional",
-                DistanceBound::Lipschitz => "lipschitz",
-            },
+            self.bound.name(),
             if self.refine { "newton" } else { "none" },
             if self.early_miss { "closest" } else { "march" },
             self.lod_px
@@ -203,6 +229,9 @@ pub struct SplatSettings {
     /// fastest on lavapipe over 64…4096: as fast as 4096 on the 10,000-glyph grid, and 1.4–2.4×
     /// faster zoomed in or with the eye inside the grid (README, "The compute visibility path").
     pub max_area_px: u32,
+    /// The march's step bound with `march=sdf` (directional or segment), in the compute
+    /// march and the raster half alike.
+    pub bound: DistanceBound,
 }
 
 impl Default for SplatSettings {
@@ -210,6 +239,7 @@ impl Default for SplatSettings {
         SplatSettings {
             march: SplatMarch::Analytic,
             max_area_px: 256,
+            bound: SdfSettings::default().bound,
         }
     }
 }
@@ -222,11 +252,13 @@ impl SplatSettings {
     /// Parses `march=analytic|sdf:max=PIXELS` (the part after `splat:`).
     pub fn parse(opts: &str) -> Result<Self, Error> {
         let mut s = SplatSettings::default();
+        let mut bound_named = false;
         for pair in opts.split(':').filter(|p| !p.is_empty()) {
             let bad = || {
                 Error::Usage(format!(
-                    "splat setting {pair:?}: expected march=analytic|sdf or max=PIXELS \
-                     (1..=16777216, the largest bounding rectangle splatted)"
+                    "splat setting {pair:?}: expected march=analytic|sdf, max=PIXELS \
+                     (1..=16777216, the largest bounding rectangle splatted) or \
+                     bound=directional|segment (the march's step bound, with march=sdf)"
                 ))
             };
             let (k, v) = pair.split_once('=').ok_or_else(bad)?;
@@ -235,6 +267,14 @@ impl SplatSettings {
                     s.march = match v {
                         "analytic" => SplatMarch::Analytic,
                         "sdf" => SplatMarch::Sdf,
+                        _ => return Err(bad()),
+                    }
+                }
+                "bound" => {
+                    bound_named = true;
+                    s.bound = match v {
+                        "directional" => DistanceBound::Directional,
+                        "segment" => DistanceBound::Segment,
                         _ => return Err(bad()),
                     }
                 }
@@ -248,19 +288,29 @@ impl SplatSettings {
                 _ => return Err(bad()),
             }
         }
+        if bound_named && s.march != SplatMarch::Sdf {
+            return Err(Error::Usage(format!(
+                "splat setting bound= applies to march=sdf only (in {opts:?})"
+            )));
+        }
         Ok(s)
     }
 
-    /// A stable label of the settings.
+    /// A stable label of the settings (the bound only where it applies: with march=sdf).
     pub fn label(&self) -> String {
-        format!(
+        let mut label = format!(
             "march={},max={}",
             match self.march {
                 SplatMarch::Analytic => "analytic",
                 SplatMarch::Sdf => "sdf",
             },
             self.max_area_px
-        )
+        );
+        if self.march == SplatMarch::Sdf {
+            label += ",bound=";
+            label += self.bound.name();
+        }
+        label
     }
 }
 
@@ -343,8 +393,13 @@ impl Method {
         match self {
             Method::Sdf(s) if *s == SdfSettings::default() => "sdf".into(),
             Method::Sdf(s) => {
-                // Only the settings that differ from the defaults, in the label's order.
-                let defaults = SdfSettings::default().label();
+                // Only the settings that differ from the defaults (of its proxy, for the
+                // bound), in the label's order.
+                let defaults = SdfSettings {
+                    proxy: Proxy::default(),
+                    ..SdfSettings::defaults_for(s.proxy)
+                }
+                .label();
                 let label = s.label();
                 let changed: Vec<&str> = label
                     .split(',')
@@ -379,6 +434,10 @@ impl Method {
                 }
                 if s.max_area_px != d.max_area_px {
                     name += &format!(":max={}", s.max_area_px);
+                }
+                if s.march == SplatMarch::Sdf && s.bound != d.bound {
+                    name += ":bound=";
+                    name += s.bound.name();
                 }
                 name
             }
@@ -525,5 +584,43 @@ mod tests {
         assert!("analytic:proxy=sphere".parse::<Method>().is_err());
         assert!("boxes:steps=3".parse::<Method>().is_err());
         assert!("superquadric:gamma=30".parse::<Method>().is_err());
+    }
+
+    /// The bound's default follows the proxy (segment in quads, classic sphere tracing in the
+    /// paper's boxes), and names say exactly what differs from it.
+    #[test]
+    fn bound_defaults_follow_the_proxy() {
+        let bound = |name: &str| match name.parse::<Method>().unwrap() {
+            Method::Sdf(s) => s.bound,
+            Method::Splat(s) => s.bound,
+            m => panic!("{m}"),
+        };
+        assert_eq!(bound("sdf"), DistanceBound::Segment);
+        assert_eq!(bound("sdf:proxy=box"), DistanceBound::Directional);
+        assert_eq!(bound("sdf:proxy=box:bound=segment"), DistanceBound::Segment);
+        assert_eq!(bound("sdf:bound=directional"), DistanceBound::Directional);
+        assert_eq!(bound("splat:march=sdf"), DistanceBound::Segment);
+        assert_eq!(
+            bound("splat:march=sdf:bound=directional"),
+            DistanceBound::Directional
+        );
+        for (given, name) in [
+            ("sdf:proxy=quad:bound=segment", "sdf"),
+            ("sdf:proxy=box:bound=directional", "sdf:proxy=box"),
+            ("sdf:bound=segment:proxy=box", "sdf:bound=segment:proxy=box"),
+            ("sdf:bound=directional", "sdf:bound=directional"),
+            ("splat:bound=segment:march=sdf", "splat:march=sdf"),
+            (
+                "splat:march=sdf:bound=directional",
+                "splat:march=sdf:bound=directional",
+            ),
+        ] {
+            let m: Method = given.parse().unwrap();
+            assert_eq!(m.name(), name, "{given}");
+            assert_eq!(m.name().parse::<Method>().unwrap(), m, "{given}");
+        }
+        // The splat's exact test has no march to bound, and it marches with no global bound.
+        assert!("splat:bound=segment".parse::<Method>().is_err());
+        assert!("splat:march=sdf:bound=lipschitz".parse::<Method>().is_err());
     }
 }

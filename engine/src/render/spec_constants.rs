@@ -13,7 +13,7 @@ pub struct SdfConstants {
     pub hit_eps: f32,
     /// 0 analytic gradient, 1 central differences.
     pub normals: u32,
-    /// 0 directional, 1 Lipschitz (the paper's).
+    /// 0 directional, 1 Lipschitz (the paper's), 2 segment.
     pub bound: u32,
     /// 1: one Newton step after the hit.
     pub refine: u32,
@@ -42,6 +42,7 @@ impl From<SdfSettings> for SdfConstants {
             bound: match s.bound {
                 DistanceBound::Directional => 0,
                 DistanceBound::Lipschitz => 1,
+                DistanceBound::Segment => 2,
             },
             refine: s.refine as u32,
             early_miss: s.early_miss as u32,

@@ -21,7 +21,7 @@ use gpu_allocator::MemoryLocation;
 
 use super::box_proxy::QUAD_INDICES;
 use super::instances::{upload_device_local, InstanceBuffer};
-use super::method::{SplatMarch, SplatSettings};
+use super::method::{DistanceBound, SplatMarch, SplatSettings};
 use super::target::{Attachments, DEPTH_FORMAT};
 use super::FRONT_FACE;
 use crate::error::{Error, Result};
@@ -154,6 +154,18 @@ impl SplatPass {
         let mut defines: Vec<(&str, &str)> = attachments.defines().to_vec();
         if settings.march == SplatMarch::Sdf {
             defines.push(("SPLAT_MARCH_SDF", "1"));
+            defines.push((
+                "SPLAT_MARCH_BOUND",
+                match settings.bound {
+                    DistanceBound::Directional => "0",
+                    DistanceBound::Segment => "2",
+                    DistanceBound::Lipschitz => {
+                        return Err(Error::Usage(
+                            "splat:march=sdf marches with bound=directional or segment".into(),
+                        ))
+                    }
+                },
+            ));
         }
         let splat = Pipeline::compute(
             ctx,
@@ -191,7 +203,11 @@ impl SplatPass {
             SplatMarch::Analytic => ("ellipsoid_analytic.frag", Vec::new()),
             SplatMarch::Sdf => (
                 "ellipsoid_sdf.frag",
-                super::spec_constants::SdfConstants::from(super::SdfSettings::default()).values(),
+                super::spec_constants::SdfConstants::from(super::SdfSettings {
+                    bound: settings.bound,
+                    ..super::SdfSettings::default()
+                })
+                .values(),
             ),
         };
         let raster = Pipeline::graphics(
