@@ -38,13 +38,17 @@ layout(push_constant) uniform Push {
 // pixel's shaded colour (RGBA8: the nearest hit's colour wins with its depth, so the resolve
 // fetches no glyph record), or with DEBUG_OUTPUTS the glyph index + 1 (the resolve then
 // recomputes normal and steps for the debug attachment).
-uint64_t pack_hit(float depth, vec3 q, vec3 d, vec3 radii, vec3 color, uint index) {
+// The lighting needs only the cosine between the glyph-frame normal n = Λ⁻¹q and the ray's
+// glyph-frame direction v = Λd: n·v = q·d, so cos = |q·d| / (|Λ⁻¹q| |Λd|), with |Λd| the
+// world ray's length (a rotation away): one square root instead of two normalisations.
+uint64_t pack_hit(float depth, vec3 q, vec3 d, vec3 inv_radii, float ray_len2, vec3 color,
+                  uint index) {
 #ifdef DEBUG_OUTPUTS
     uint low = index + 1u;
 #else
-    vec3 n = q / radii;                   // glyph-frame normal ∝ Λ⁻¹ q
-    vec3 view_dir = normalize(d * radii);  // the ray in the glyph frame
-    uint low = packUnorm4x8(vec4(shade(color, normalize(n), -view_dir), 1.0));
+    vec3 n = q * inv_radii;
+    float cos_nv = max(abs(dot(q, d)) / sqrt(dot(n, n) * ray_len2), 0.0);
+    uint low = packUnorm4x8(vec4(shade_cos(color, cos_nv), 1.0));
 #endif
     return (uint64_t(floatBitsToUint(depth)) << 32) | uint64_t(low);
 }
@@ -62,7 +66,7 @@ struct SplatJob {
     vec3 u0;       // the ray through NDC (x, y) in that frame is u0 + x·ux + y·uy
     vec3 ux;
     vec3 uy;
-    vec3 radii;
+    vec3 inv_radii;
 };
 
 // Appends the glyph to the raster half's list.
@@ -85,7 +89,8 @@ void splat_thin(GlyphRays rays, Glyph g, uint index, SplatView view, ivec2 first
             vec3 dir = pixel_ray(view, px);
             float s = thin_glyph_hit(rays, dir, q, steps);
             if (s < view.near) continue;
-            uint64_t packed = pack_hit(view.near / s, q, rays.to_unit * dir, g.radii, g.color, index);
+            uint64_t packed = pack_hit(view.near / s, q, rays.to_unit * dir, 1.0 / g.radii,
+                                       dot(dir, dir), g.color, index);
             atomicMax(vis.px[px.y * width + px.x], packed);
         }
     }
@@ -174,7 +179,7 @@ SplatJob set_up(uint index, SplatView view) {
     job.u0 = rays.to_unit * view.ray0;
     job.ux = rays.to_unit * view.ray_dx;
     job.uy = rays.to_unit * view.ray_dy;
-    job.radii = g.radii;
+    job.inv_radii = 1.0 / g.radii;
     return job;
 }
 
@@ -206,7 +211,9 @@ void splat_rectangle(SplatJob job, SplatView view) {
         vec3 d = job.u0 + ndc.x * job.ux + ndc.y * job.uy;
         float s = unit_sphere_hit(job.o, d);
         if (s < view.near) continue;
-        uint64_t packed = pack_hit(view.near / s, job.o + s * d, d, job.radii, color, job.index);
+        vec3 dir = view.ray0 + ndc.x * view.ray_dx + ndc.y * view.ray_dy;
+        uint64_t packed = pack_hit(view.near / s, job.o + s * d, d, job.inv_radii,
+                                   dot(dir, dir), color, job.index);
         atomicMax(vis.px[px.y * width + px.x], packed);
     }
 }
@@ -232,7 +239,7 @@ void main() {
         job.u0 = subgroupShuffle(mine.u0, k);
         job.ux = subgroupShuffle(mine.ux, k);
         job.uy = subgroupShuffle(mine.uy, k);
-        job.radii = subgroupShuffle(mine.radii, k);
+        job.inv_radii = subgroupShuffle(mine.inv_radii, k);
         splat_rectangle(job, view);
     }
 }

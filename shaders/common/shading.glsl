@@ -21,10 +21,9 @@ vec4 debug_output(vec3 n, float steps, float size) {
 }
 #endif
 
-// n: unit surface normal, v: unit direction towards the eye (the light sits at the eye).
-vec3 shade(vec3 base, vec3 n, vec3 v) {
-    if (dot(n, v) < 0.0) n = -n;  // inside views (camera within a glyph) light the inner side
-    float diffuse = max(dot(n, v), 0.0);
+// diffuse: |cos| of the angle between the surface normal and the direction to the eye (the
+// light sits at the eye; inside views, the camera within a glyph, light the inner side).
+vec3 shade_cos(vec3 base, float diffuse) {
     // Half vector == v for a headlight; diffuse^48 by squaring (pow is exp2∘log2, costly on
     // CPU rasterizers).
     float d3 = diffuse * diffuse * diffuse;
@@ -32,4 +31,9 @@ vec3 shade(vec3 base, vec3 n, vec3 v) {
     float specular = d24 * d24;
     vec3 c = base * (0.25 + 0.75 * diffuse) + vec3(0.25 * specular);
     return distinct_from_background(clamp(c, 0.0, 1.0));
+}
+
+// n: unit surface normal, v: unit direction towards the eye.
+vec3 shade(vec3 base, vec3 n, vec3 v) {
+    return shade_cos(base, max(abs(dot(n, v)), 0.0));
 }
