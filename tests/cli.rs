@@ -155,3 +155,77 @@ fn unknown_method() {
         "unknown method",
     );
 }
+
+/// Both API paths, each asked for by `GLYPHMARCH_VULKAN_API` whatever the environment this
+/// suite runs in: the path is printed and recorded, the images are byte-identical (sdf and the
+/// compute path, validation on), and a bad value is an error naming the variable.
+#[test]
+fn vulkan_api_paths_draw_the_same_image() {
+    let mut images = Vec::new();
+    for path in ["1.3", "1.2"] {
+        for method in ["sdf", "splat"] {
+            let name = format!("api_{}_{method}", path.replace('.', "_"));
+            let scene = tmp(&format!("{name}.json"));
+            std::fs::write(&scene, GOOD).unwrap();
+            let png = tmp(&format!("{name}.png"));
+            let out = bin()
+                .env("GLYPHMARCH_VULKAN_API", path)
+                .args(["render", "--validation", "--method", method, "--out"])
+                .arg(&png)
+                .arg(&scene)
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert!(out.status.success(), "{path} {method}: {stderr}");
+            assert!(
+                stderr.contains(&format!("API path {path}")),
+                "{path} {method}: {stderr}"
+            );
+            images.push((format!("{path} {method}"), std::fs::read(&png).unwrap()));
+        }
+    }
+    for m in 0..2 {
+        assert!(
+            images[m].1 == images[m + 2].1,
+            "{} and {} differ",
+            images[m].0,
+            images[m + 2].0
+        );
+    }
+    // Recorded in result files.
+    let dir = tmp("api_bench");
+    let out = bin()
+        .env("GLYPHMARCH_VULKAN_API", "1.2")
+        .args([
+            "bench",
+            "--methods",
+            "sdf",
+            "--counts",
+            "10",
+            "--frames",
+            "2",
+            "--quiet",
+        ])
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["device"]["api_path"], "1.2");
+    let scene = tmp("api_bad.json");
+    std::fs::write(&scene, GOOD).unwrap();
+    let out = bin()
+        .env("GLYPHMARCH_VULKAN_API", "1.4")
+        .args(["render", "--out"])
+        .arg(tmp("api_bad.png"))
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert_fails_with(&out, "GLYPHMARCH_VULKAN_API");
+}

@@ -510,11 +510,7 @@ fn open(device: &DeviceArgs) -> Result<Arc<Context>, Error> {
         validation,
         ..Default::default()
     })?;
-    let i = &ctx.info;
-    eprintln!(
-        "device: {} ({}), driver {}, Vulkan {}",
-        i.name, i.kind, i.driver, i.api
-    );
+    eprintln!("device: {}", ctx.info.summary());
     Ok(ctx)
 }
 

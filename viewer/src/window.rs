@@ -318,11 +318,7 @@ impl Viewer {
             instance_extensions: surface::instance_extensions(&*window)?,
             device_extensions: surface::device_extensions(),
         })?;
-        let i = &ctx.info;
-        eprintln!(
-            "device: {} ({}), driver {}, Vulkan {}",
-            i.name, i.kind, i.driver, i.api
-        );
+        eprintln!("device: {}", ctx.info.summary());
         let surface = Surface::new(&ctx, window.clone())?;
         let size = window.inner_size();
         self.window_size = (size.width, size.height);

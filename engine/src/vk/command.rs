@@ -109,7 +109,7 @@ pub fn transition_images(ctx: &Context, cmd: vk::CommandBuffer, transitions: &[I
         .collect();
     let dep = vk::DependencyInfo::default().image_memory_barriers(&barriers);
     // SAFETY: cmd is recording; the barriers reference live images.
-    unsafe { ctx.device.cmd_pipeline_barrier2(cmd, &dep) };
+    unsafe { ctx.commands13.pipeline_barrier2(&ctx.device, cmd, &dep) };
 }
 
 // Safe recording wrappers: the rest of the engine records through these, so that `unsafe`
@@ -130,7 +130,7 @@ pub fn memory_barrier(
         .dst_access_mask(dst.1)];
     let dep = vk::DependencyInfo::default().memory_barriers(&barrier);
     // SAFETY: cmd is recording; a memory barrier references no resource.
-    unsafe { ctx.device.cmd_pipeline_barrier2(cmd, &dep) };
+    unsafe { ctx.commands13.pipeline_barrier2(&ctx.device, cmd, &dep) };
 }
 
 /// Copies the first `size` bytes of `src` into `dst`.
@@ -202,7 +202,7 @@ pub fn begin_rendering(ctx: &Context, cmd: vk::CommandBuffer, info: &vk::Renderi
     // SAFETY: cmd is recording outside a render pass; the attachments' views are live and in
     // the layouts `info` names (callers transition them first).
     unsafe {
-        ctx.device.cmd_begin_rendering(cmd, info);
+        ctx.commands13.begin_rendering(&ctx.device, cmd, info);
         ctx.device.cmd_set_viewport(cmd, 0, &[viewport]);
         ctx.device.cmd_set_scissor(cmd, 0, &[area]);
     }
@@ -210,7 +210,7 @@ pub fn begin_rendering(ctx: &Context, cmd: vk::CommandBuffer, info: &vk::Renderi
 
 pub fn end_rendering(ctx: &Context, cmd: vk::CommandBuffer) {
     // SAFETY: pairs with `begin_rendering` on the same command buffer.
-    unsafe { ctx.device.cmd_end_rendering(cmd) };
+    unsafe { ctx.commands13.end_rendering(&ctx.device, cmd) };
 }
 
 /// Binds a graphics pipeline and pushes its constants (vertex + fragment stages).

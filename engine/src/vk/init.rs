@@ -7,6 +7,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use ash::vk;
 use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
 
+use super::api_path::{ApiPath, ApiRequest, Commands13, V1_2_EXTENSIONS};
 use super::debug::{debug_callback, ValidationLog};
 use crate::error::{Error, Result, VkResultExt};
 
@@ -36,6 +37,10 @@ pub struct DeviceInfo {
     pub driver: String,
     /// Vulkan API version of the device, `major.minor.patch`.
     pub api: String,
+    /// The API path taken (`vk::api_path`): `"1.3"` (core) or `"1.2"` (with the KHR
+    /// extensions 1.3 made core). Files written before it existed took 1.3.
+    #[serde(default = "api_path_before_1_2")]
+    pub api_path: String,
     #[serde(skip)]
     pub max_image_dimension: u32,
     /// The largest single memory allocation the device allows (maxMemoryAllocationSize,
@@ -66,7 +71,19 @@ pub struct DeviceInfo {
     pub subgroup_shuffle: bool,
 }
 
+fn api_path_before_1_2() -> String {
+    ApiPath::V1_3.as_str().into()
+}
+
 impl DeviceInfo {
+    /// One line for people: name, type, driver, API version and the API path taken.
+    pub fn summary(&self) -> String {
+        format!(
+            "{} ({}), driver {}, Vulkan {}, API path {}",
+            self.name, self.kind, self.driver, self.api, self.api_path
+        )
+    }
+
     /// Whether the device's memory is the host's (a CPU driver such as lavapipe, an
     /// integrated GPU): then data the GPU reads is written in place, without a staging copy.
     pub fn unified_memory(&self) -> bool {
@@ -83,6 +100,8 @@ pub struct Context {
     /// Kept for surface-support queries (window presentation).
     pub(crate) physical: vk::PhysicalDevice,
     pub(crate) device: ash::Device,
+    /// The commands that differ between the 1.3 and 1.2 paths.
+    pub(crate) commands13: Commands13,
     /// The one queue. Vulkan requires host access to a queue (submit, present, wait idle) to be
     /// externally synchronized; the context is shareable, so every such use goes through
     /// [`Context::with_queue`], which holds `queue_lock`.
@@ -100,7 +119,10 @@ struct Candidate {
     info: DeviceInfo,
     rank: u32,
     queue_family: Option<u32>,
-    api_ok: bool,
+    /// The API path the device can take for the request, `None` if it cannot be used.
+    path: Option<ApiPath>,
+    /// It lists VK_KHR_portability_subset (MoltenVK): then it must be enabled.
+    portability_subset: bool,
 }
 
 impl Context {
@@ -117,9 +139,16 @@ impl Context {
         let has_layer = layers
             .iter()
             .any(|l| l.layer_name_as_c_str().ok() == Some(VALIDATION_LAYER));
-        let has_debug_utils = extensions
-            .iter()
-            .any(|e| e.extension_name_as_c_str().ok() == Some(ash::ext::debug_utils::NAME));
+        let has_extension = |name: &CStr| {
+            extensions
+                .iter()
+                .any(|e| e.extension_name_as_c_str().ok() == Some(name))
+        };
+        let has_debug_utils = has_extension(ash::ext::debug_utils::NAME);
+        // With it, a current loader also lists portability drivers (MoltenVK); without it,
+        // it hides them.
+        let has_portability = has_extension(ash::khr::portability_enumeration::NAME);
+        let request = ApiRequest::from_env()?;
         if options.validation && !has_layer {
             return Err(Error::NoValidationLayer);
         }
@@ -136,16 +165,25 @@ impl Context {
         if has_debug_utils {
             ext_ptrs.push(ash::ext::debug_utils::NAME.as_ptr());
         }
+        if has_portability {
+            ext_ptrs.push(ash::khr::portability_enumeration::NAME.as_ptr());
+        }
 
         let app = vk::ApplicationInfo::default()
             .application_name(c"glyphmarch")
             .engine_name(c"glyphmarch")
-            .api_version(vk::API_VERSION_1_3);
+            .api_version(request.instance_version());
         // Synchronization validation catches missing barriers that the core checks do not.
         let enabled_features = [vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION];
         let mut validation_features =
             vk::ValidationFeaturesEXT::default().enabled_validation_features(&enabled_features);
+        let flags = if has_portability {
+            vk::InstanceCreateFlags::ENUMERATE_PORTABILITY_KHR
+        } else {
+            vk::InstanceCreateFlags::empty()
+        };
         let mut create = vk::InstanceCreateInfo::default()
+            .flags(flags)
             .application_info(&app)
             .enabled_layer_names(&layer_ptrs)
             .enabled_extension_names(&ext_ptrs);
@@ -186,7 +224,7 @@ impl Context {
 
         // From here on, a failure must destroy what was made: build the rest in a helper and
         // clean up on error.
-        match Self::open_device(&instance, options) {
+        match Self::open_device(&instance, options, request) {
             Ok((candidate, device, queue_family)) => {
                 // SAFETY: the queue family was requested with one queue at device creation.
                 let queue = unsafe { device.get_device_queue(queue_family, 0) };
@@ -217,6 +255,8 @@ impl Context {
                 };
                 let debug_device =
                     has_debug_utils.then(|| ash::ext::debug_utils::Device::new(&instance, &device));
+                let path = candidate.path.unwrap_or(ApiPath::V1_3);
+                let commands13 = Commands13::new(path, &instance, &device);
                 let ctx = Context {
                     _entry: entry,
                     instance,
@@ -224,6 +264,7 @@ impl Context {
                     debug_device,
                     physical: candidate.physical,
                     device,
+                    commands13,
                     queue,
                     queue_lock: Mutex::new(()),
                     queue_family,
@@ -249,13 +290,14 @@ impl Context {
     fn open_device(
         instance: &ash::Instance,
         options: &ContextOptions,
+        request: ApiRequest,
     ) -> Result<(Candidate, ash::Device, u32)> {
         // SAFETY: enumeration on a live instance.
         let physicals = unsafe { instance.enumerate_physical_devices() }
             .vk_call("vkEnumeratePhysicalDevices")?;
         let candidates: Vec<Candidate> = physicals
             .into_iter()
-            .map(|p| describe(instance, p))
+            .map(|p| describe(instance, p, request))
             .collect();
         let found = if candidates.is_empty() {
             "the loader reports no devices at all (is mesa-vulkan-drivers installed?)".to_string()
@@ -264,8 +306,8 @@ impl Context {
                 .iter()
                 .map(|c| {
                     let mut s = format!("{} ({}, Vulkan {})", c.info.name, c.info.kind, c.info.api);
-                    if !c.api_ok {
-                        s.push_str(" [needs Vulkan 1.3]");
+                    if c.path.is_none() {
+                        s.push_str(&format!(" [{}]", request.refusal()));
                     } else if c.queue_family.is_none() {
                         s.push_str(" [no graphics queue]");
                     }
@@ -277,7 +319,7 @@ impl Context {
         let wanted = options.device.as_ref().map(|w| w.to_lowercase());
         let chosen = candidates
             .into_iter()
-            .filter(|c| c.api_ok && c.queue_family.is_some())
+            .filter(|c| c.path.is_some() && c.queue_family.is_some())
             .filter(|c| match &wanted {
                 Some(w) => c.info.name.to_lowercase().contains(w.as_str()),
                 None => true,
@@ -289,38 +331,58 @@ impl Context {
             })?;
         let family = chosen.queue_family.unwrap_or(0);
 
-        // Required features: dynamic rendering, synchronization2 and maintenance4 (1.3; the
-        // latter lets a fragment shader ignore vertex outputs it does not need), host query
-        // reset (1.2). Pipeline statistics are optional (counts are reported as absent without them).
-        let mut f13 = vk::PhysicalDeviceVulkan13Features::default();
+        let path = chosen.path.unwrap_or(ApiPath::V1_3);
+
+        // Required features: dynamic rendering, synchronization2 and maintenance4 (1.3 core, or
+        // the KHR extensions on the 1.2 path; maintenance4 lets a fragment shader ignore vertex
+        // outputs it does not need), host query reset (1.2). Pipeline statistics are optional
+        // (counts are reported as absent without them).
         let mut f12 = vk::PhysicalDeviceVulkan12Features::default();
-        let mut f2 = vk::PhysicalDeviceFeatures2::default()
-            .push_next(&mut f12)
-            .push_next(&mut f13);
+        let mut f13 = vk::PhysicalDeviceVulkan13Features::default();
+        let mut f_dr = vk::PhysicalDeviceDynamicRenderingFeatures::default();
+        let mut f_s2 = vk::PhysicalDeviceSynchronization2Features::default();
+        let mut f_m4 = vk::PhysicalDeviceMaintenance4Features::default();
+        let mut f2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut f12);
+        // The 1.3 structure is only valid to query where 1.3 is in use.
+        f2 = match path {
+            ApiPath::V1_3 => f2.push_next(&mut f13),
+            ApiPath::V1_2 => f2
+                .push_next(&mut f_dr)
+                .push_next(&mut f_s2)
+                .push_next(&mut f_m4),
+        };
         // SAFETY: query into structs that live through the call.
         unsafe { instance.get_physical_device_features2(chosen.physical, &mut f2) };
-        let stats = f2.features.pipeline_statistics_query == vk::TRUE;
-        let first_instance = f2.features.draw_indirect_first_instance == vk::TRUE;
-        let visibility = f2.features.shader_int64 == vk::TRUE
-            && f2.features.shader_float64 == vk::TRUE
+        let features2 = f2.features;
+        let stats = features2.pipeline_statistics_query == vk::TRUE;
+        let first_instance = features2.draw_indirect_first_instance == vk::TRUE;
+        let visibility = features2.shader_int64 == vk::TRUE
+            && features2.shader_float64 == vk::TRUE
             && f12.buffer_device_address == vk::TRUE
             && f12.shader_buffer_int64_atomics == vk::TRUE;
-        let (dr, s2, m4, hqr) = (
-            f13.dynamic_rendering,
-            f13.synchronization2,
-            f13.maintenance4,
-            f12.host_query_reset,
-        );
+        let (dr, s2, m4) = match path {
+            ApiPath::V1_3 => (
+                f13.dynamic_rendering,
+                f13.synchronization2,
+                f13.maintenance4,
+            ),
+            ApiPath::V1_2 => (
+                f_dr.dynamic_rendering,
+                f_s2.synchronization2,
+                f_m4.maintenance4,
+            ),
+        };
         for (ok, what) in [
             (dr, "dynamicRendering"),
             (s2, "synchronization2"),
             (m4, "maintenance4"),
-            (hqr, "hostQueryReset"),
+            (f12.host_query_reset, "hostQueryReset"),
         ] {
             if ok != vk::TRUE {
                 return Err(Error::MissingFeature(format!(
-                    "{what} (device {})",
-                    chosen.info.name
+                    "{what} (device {}, Vulkan {} path)",
+                    chosen.info.name,
+                    path.as_str()
                 )));
             }
         }
@@ -342,17 +404,33 @@ impl Context {
             .dynamic_rendering(true)
             .synchronization2(true)
             .maintenance4(true);
-        let ext_ptrs: Vec<*const c_char> = options
+        let mut e_dr =
+            vk::PhysicalDeviceDynamicRenderingFeatures::default().dynamic_rendering(true);
+        let mut e_s2 = vk::PhysicalDeviceSynchronization2Features::default().synchronization2(true);
+        let mut e_m4 = vk::PhysicalDeviceMaintenance4Features::default().maintenance4(true);
+        let mut ext_ptrs: Vec<*const c_char> = options
             .device_extensions
             .iter()
             .map(|e| e.as_ptr())
             .collect();
-        let create = vk::DeviceCreateInfo::default()
+        if path == ApiPath::V1_2 {
+            ext_ptrs.extend(V1_2_EXTENSIONS.iter().map(|e| e.as_ptr()));
+        }
+        if chosen.portability_subset {
+            ext_ptrs.push(ash::khr::portability_subset::NAME.as_ptr());
+        }
+        let mut create = vk::DeviceCreateInfo::default()
             .queue_create_infos(&queues)
             .enabled_features(&features)
             .enabled_extension_names(&ext_ptrs)
-            .push_next(&mut e12)
-            .push_next(&mut e13);
+            .push_next(&mut e12);
+        create = match path {
+            ApiPath::V1_3 => create.push_next(&mut e13),
+            ApiPath::V1_2 => create
+                .push_next(&mut e_dr)
+                .push_next(&mut e_s2)
+                .push_next(&mut e_m4),
+        };
         // SAFETY: all pointers in `create` point at locals alive for the call.
         let device = unsafe { instance.create_device(chosen.physical, &create, None) }
             .vk_call("vkCreateDevice")?;
@@ -410,6 +488,14 @@ impl Context {
         }
     }
 
+    /// The API path this device runs on.
+    pub fn api_path(&self) -> ApiPath {
+        match &self.commands13 {
+            Commands13::Core => ApiPath::V1_3,
+            Commands13::Khr { .. } => ApiPath::V1_2,
+        }
+    }
+
     pub fn physical_device(&self) -> vk::PhysicalDevice {
         self.physical
     }
@@ -456,7 +542,11 @@ impl Drop for Context {
     }
 }
 
-fn describe(instance: &ash::Instance, physical: vk::PhysicalDevice) -> Candidate {
+fn describe(
+    instance: &ash::Instance,
+    physical: vk::PhysicalDevice,
+    request: ApiRequest,
+) -> Candidate {
     let mut driver = vk::PhysicalDeviceDriverProperties::default();
     let mut maintenance3 = vk::PhysicalDeviceMaintenance3Properties::default();
     let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
@@ -499,6 +589,16 @@ fn describe(instance: &ash::Instance, physical: vk::PhysicalDevice) -> Candidate
         _ => ("other", 4),
     };
     let api = props.api_version;
+    // SAFETY: enumeration on a valid physical device; a failure reads as "no extensions".
+    let extensions =
+        unsafe { instance.enumerate_device_extension_properties(physical) }.unwrap_or_default();
+    let has_extension = |name: &CStr| {
+        extensions
+            .iter()
+            .any(|e| e.extension_name_as_c_str().ok() == Some(name))
+    };
+    let has_khr = V1_2_EXTENSIONS.iter().all(|e| has_extension(e));
+    let path = request.path_for(api, has_khr);
     // SAFETY: query on a valid physical device.
     let families = unsafe { instance.get_physical_device_queue_family_properties(physical) };
     // Timestamps are required on the queue we render with: take the first graphics family that
@@ -525,6 +625,7 @@ fn describe(instance: &ash::Instance, physical: vk::PhysicalDevice) -> Candidate
                 vk::api_version_minor(api),
                 vk::api_version_patch(api)
             ),
+            api_path: path.unwrap_or(ApiPath::V1_3).as_str().into(),
             max_image_dimension: props.limits.max_image_dimension2_d,
             max_allocation_bytes,
             timestamp_period_ns: props.limits.timestamp_period,
@@ -542,6 +643,7 @@ fn describe(instance: &ash::Instance, physical: vk::PhysicalDevice) -> Candidate
         },
         rank,
         queue_family: chosen.map(|(i, _)| *i),
-        api_ok: api >= vk::API_VERSION_1_3,
+        path,
+        portability_subset: has_extension(ash::khr::portability_subset::NAME),
     }
 }

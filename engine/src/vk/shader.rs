@@ -8,6 +8,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 use ash::vk;
 
+use super::api_path::ApiPath;
 use super::Context;
 use crate::error::{Error, Result, VkResultExt};
 
@@ -56,10 +57,11 @@ pub fn shader_files() -> impl Iterator<Item = &'static str> {
         .filter(|n| !n.starts_with("common/"))
 }
 
-type Cache = Mutex<HashMap<(String, Vec<(String, String)>), Arc<Vec<u32>>>>;
+type Cache = Mutex<HashMap<(String, Vec<(String, String)>, &'static str), Arc<Vec<u32>>>>;
 
-/// Compiles `name` with `defines`, caching the result for the life of the process.
-pub fn compile(name: &str, defines: &[(&str, &str)]) -> Result<Arc<Vec<u32>>> {
+/// Compiles `name` with `defines` for an API path's SPIR-V version, caching the result for the
+/// life of the process.
+pub fn compile(name: &str, defines: &[(&str, &str)], path: ApiPath) -> Result<Arc<Vec<u32>>> {
     static CACHE: OnceLock<Cache> = OnceLock::new();
     let key = (
         name.to_string(),
@@ -67,12 +69,13 @@ pub fn compile(name: &str, defines: &[(&str, &str)]) -> Result<Arc<Vec<u32>>> {
             .iter()
             .map(|(k, v)| (k.to_string(), v.to_string()))
             .collect::<Vec<_>>(),
+        path.as_str(),
     );
     let cache = CACHE.get_or_init(Default::default);
     if let Some(hit) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
         return Ok(hit);
     }
-    let words = Arc::new(compile_uncached(name, defines)?);
+    let words = Arc::new(compile_uncached(name, defines, path)?);
     if let Ok(mut c) = cache.lock() {
         c.insert(key, words.clone());
     }
@@ -82,18 +85,23 @@ pub fn compile(name: &str, defines: &[(&str, &str)]) -> Result<Arc<Vec<u32>>> {
 /// Compiles GLSL text that is not one of the embedded files (tests use it to check that errors
 /// name the file and line).
 pub fn compile_source(name: &str, text: &str) -> Result<Vec<u32>> {
-    compile_text(name, text, &[])
+    compile_text(name, text, &[], ApiPath::V1_3)
 }
 
-fn compile_uncached(name: &str, defines: &[(&str, &str)]) -> Result<Vec<u32>> {
+fn compile_uncached(name: &str, defines: &[(&str, &str)], path: ApiPath) -> Result<Vec<u32>> {
     let text = source(name).ok_or_else(|| Error::Shader {
         file: name.to_string(),
         message: "no such embedded shader".into(),
     })?;
-    compile_text(name, text, defines)
+    compile_text(name, text, defines, path)
 }
 
-fn compile_text(name: &str, text: &str, defines: &[(&str, &str)]) -> Result<Vec<u32>> {
+fn compile_text(
+    name: &str,
+    text: &str,
+    defines: &[(&str, &str)],
+    path: ApiPath,
+) -> Result<Vec<u32>> {
     let err = |message: String| Error::Shader {
         file: format!("shaders/{name}"),
         message,
@@ -111,10 +119,7 @@ fn compile_text(name: &str, text: &str, defines: &[(&str, &str)]) -> Result<Vec<
     };
     let compiler = shaderc::Compiler::new().map_err(|e| err(e.to_string()))?;
     let mut options = shaderc::CompileOptions::new().map_err(|e| err(e.to_string()))?;
-    options.set_target_env(
-        shaderc::TargetEnv::Vulkan,
-        shaderc::EnvVersion::Vulkan1_3 as u32,
-    );
+    options.set_target_env(shaderc::TargetEnv::Vulkan, path.shader_env() as u32);
     options.set_optimization_level(shaderc::OptimizationLevel::Performance);
     for (k, v) in defines {
         options.add_macro_definition(k, Some(v));
@@ -144,9 +149,9 @@ pub struct ShaderModule {
 
 impl ShaderModule {
     pub fn new(ctx: &Arc<Context>, name: &str, defines: &[(&str, &str)]) -> Result<Self> {
-        let words = compile(name, defines)?;
+        let words = compile(name, defines, ctx.api_path())?;
         let info = vk::ShaderModuleCreateInfo::default().code(&words);
-        // SAFETY: the code is SPIR-V from glslang for Vulkan 1.3.
+        // SAFETY: the code is SPIR-V from glslang for the device's API path.
         let raw = unsafe { ctx.device.create_shader_module(&info, None) }
             .vk_call("vkCreateShaderModule")?;
         ctx.set_name(raw, name);
@@ -171,8 +176,11 @@ mod tests {
     #[test]
     fn every_embedded_shader_compiles() {
         for name in shader_files() {
-            compile_uncached(name, &[]).unwrap_or_else(|e| panic!("{e}"));
-            compile_uncached(name, &[("DEBUG_OUTPUTS", "1")]).unwrap_or_else(|e| panic!("{e}"));
+            for path in [ApiPath::V1_3, ApiPath::V1_2] {
+                compile_uncached(name, &[], path).unwrap_or_else(|e| panic!("{e}"));
+                compile_uncached(name, &[("DEBUG_OUTPUTS", "1")], path)
+                    .unwrap_or_else(|e| panic!("{e}"));
+            }
         }
     }
 

@@ -695,7 +695,8 @@ impl Swapchain {
                     buffer.raw,
                     &[region],
                 );
-                ctx.device.cmd_pipeline_barrier2(
+                ctx.commands13.pipeline_barrier2(
+                    &ctx.device,
                     cmd,
                     &vk::DependencyInfo::default().memory_barriers(&host),
                 );
@@ -724,8 +725,11 @@ impl Swapchain {
             .dst_stage_mask(S::COLOR_ATTACHMENT_OUTPUT | S::COPY)];
         // SAFETY: cmd is recording.
         unsafe {
-            ctx.device
-                .cmd_pipeline_barrier2(cmd, &vk::DependencyInfo::default().memory_barriers(&after))
+            ctx.commands13.pipeline_barrier2(
+                &ctx.device,
+                cmd,
+                &vk::DependencyInfo::default().memory_barriers(&after),
+            )
         };
     }
 
