@@ -162,6 +162,111 @@ fn headless(scene: &Path, method: &str, size: &str, out: &Path) -> Png {
     read_png(out)
 }
 
+/// A headless Weston (Wayland) compositor of its own, in a runtime directory of its own, killed
+/// on drop.
+struct Weston {
+    child: Child,
+    runtime_dir: PathBuf,
+    socket: String,
+}
+
+impl Weston {
+    fn start(test: &str) -> Weston {
+        use std::os::unix::fs::PermissionsExt;
+        let runtime_dir = out_dir(test).join("xdg-runtime");
+        let _ = std::fs::remove_dir_all(&runtime_dir);
+        std::fs::create_dir_all(&runtime_dir).unwrap();
+        // Wayland requires the runtime directory to be private.
+        std::fs::set_permissions(&runtime_dir, std::fs::Permissions::from_mode(0o700)).unwrap();
+        let socket = format!("glyphmarch-{}", std::process::id());
+        let child = Command::new("weston")
+            .args([
+                "--backend=headless-backend.so",
+                "--no-config",
+                "--width=1024",
+                "--height=768",
+            ])
+            .arg(format!("--socket={socket}"))
+            .env("XDG_RUNTIME_DIR", &runtime_dir)
+            .env_remove("DISPLAY")
+            .env_remove("WAYLAND_DISPLAY")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| {
+                panic!(
+                    "cannot start weston ({e}): install it (package weston; bash .ci/setup does)"
+                )
+            });
+        let mut weston = Weston {
+            child,
+            runtime_dir,
+            socket,
+        };
+        // The socket appears once the compositor accepts clients.
+        let start = Instant::now();
+        while !weston.runtime_dir.join(&weston.socket).exists() {
+            if let Some(status) = weston.child.try_wait().unwrap() {
+                panic!("weston exited ({status}) before listening");
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(60),
+                "weston did not listen within a minute"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        weston
+    }
+
+    /// The binary with only Wayland to connect to (no DISPLAY).
+    fn command(&self) -> Command {
+        let mut c = bin();
+        c.env("XDG_RUNTIME_DIR", &self.runtime_dir)
+            .env("WAYLAND_DISPLAY", &self.socket)
+            .env_remove("DISPLAY");
+        c
+    }
+}
+
+impl Drop for Weston {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The same window on a headless Wayland compositor, with DISPLAY unset: winit's Wayland
+/// backend, lavapipe's Wayland WSI, and the screenshot equal to the headless render.
+#[test]
+fn wayland_window_matches_the_headless_render() {
+    let w = Weston::start("wayland");
+    let dir = out_dir("wayland");
+    let scene = grid_scene(&dir);
+    let shot = dir.join("view_sdf.png");
+    let mut cmd = w.command();
+    cmd.arg("view")
+        .arg(&scene)
+        .args(["--method", "sdf", "--size", "320x240", "--frames", "8"])
+        .arg("--screenshot")
+        .arg(&shot)
+        .arg("--validation");
+    let stderr = assert_clean_run(&run(cmd));
+    assert!(stderr.contains("swapchain: 320x240"), "{stderr}");
+    assert!(stderr.contains("viewer: 8 frames"), "{stderr}");
+    let window = read_png(&shot);
+    assert_eq!((window.width, window.height), (320, 240));
+    let offscreen = headless(&scene, "sdf", "320x240", &dir.join("render_sdf.png"));
+    let iou = coverage_iou(&window, &offscreen);
+    let differing = window
+        .rgba
+        .chunks_exact(4)
+        .zip(offscreen.rgba.chunks_exact(4))
+        .filter(|(p, q)| p[..3] != q[..3])
+        .count();
+    eprintln!("wayland sdf: coverage IoU {iou:.5}, {differing} pixels differ");
+    assert!(iou >= 0.99, "IoU {iou}");
+}
+
 #[test]
 fn window_frames_match_the_headless_render() {
     let x = Xvfb::start();
@@ -435,7 +540,7 @@ fn without_a_display_the_command_says_so() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(
-        stderr.contains("no display: set DISPLAY or run under Xvfb"),
+        stderr.contains("no display: set WAYLAND_DISPLAY or DISPLAY"),
         "{stderr}"
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
@@ -452,7 +557,7 @@ fn without_a_display_the_command_says_so() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(
-        stderr.contains("no display: set DISPLAY or run under Xvfb"),
+        stderr.contains("no display: set WAYLAND_DISPLAY or DISPLAY"),
         "{stderr}"
     );
     assert!(!stderr.contains("panicked"), "{stderr}");

@@ -25,8 +25,10 @@ use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
-/// The message for a machine without a display; the tests look for it.
-pub const NO_DISPLAY: &str = "no display: set DISPLAY or run under Xvfb";
+/// The message for a machine without a display (winit's own reason follows it); the tests look
+/// for it.
+pub const NO_DISPLAY: &str =
+    "no display: set WAYLAND_DISPLAY or DISPLAY (or run under a Wayland compositor or Xvfb)";
 
 /// Seconds per turn of the auto-rotation (as in `bench`).
 const ROTATION_PERIOD_S: f64 = 10.0;
@@ -77,10 +79,6 @@ pub struct ViewOptions {
 
 /// Opens the window and runs until `Esc`, the window is closed, or `--frames` are done.
 pub fn run(options: ViewOptions) -> Result<(), Error> {
-    let display = std::env::var("DISPLAY").unwrap_or_default();
-    if display.is_empty() {
-        return Err(Error::Environment(NO_DISPLAY.into()));
-    }
     let script_keys = match &options.script_keys {
         Some(list) => list
             .split(',')
@@ -94,8 +92,16 @@ pub fn run(options: ViewOptions) -> Result<(), Error> {
             .collect::<Result<Vec<_>, _>>()?,
         None => Vec::new(),
     };
-    let event_loop = EventLoop::new()
-        .map_err(|e| Error::Environment(format!("{NO_DISPLAY} (DISPLAY={display}: {e})")))?;
+    // winit picks the backend (Wayland where WAYLAND_DISPLAY is set, else X11) and says why
+    // when none connects.
+    let event_loop = EventLoop::new().map_err(|e| {
+        let var = |name: &str| std::env::var(name).unwrap_or_else(|_| "unset".into());
+        Error::Environment(format!(
+            "{NO_DISPLAY} (WAYLAND_DISPLAY={}, DISPLAY={}: {e})",
+            var("WAYLAND_DISPLAY"),
+            var("DISPLAY")
+        ))
+    })?;
     event_loop.set_control_flow(ControlFlow::Poll);
     let mut app = Viewer::new(options, script_keys);
     event_loop
