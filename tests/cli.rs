@@ -161,12 +161,12 @@ fn unknown_method() {
 /// compute path, validation on), and a bad value is an error naming the variable.
 #[test]
 fn vulkan_api_paths_draw_the_same_image() {
+    let scene = tmp("api.json");
+    std::fs::write(&scene, GOOD).unwrap();
     let mut images = Vec::new();
     for path in ["1.3", "1.2"] {
         for method in ["sdf", "splat"] {
             let name = format!("api_{}_{method}", path.replace('.', "_"));
-            let scene = tmp(&format!("{name}.json"));
-            std::fs::write(&scene, GOOD).unwrap();
             let png = tmp(&format!("{name}.png"));
             let out = bin()
                 .env("GLYPHMARCH_VULKAN_API", path)
@@ -218,8 +218,6 @@ fn vulkan_api_paths_draw_the_same_image() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["device"]["api_path"], "1.2");
-    let scene = tmp("api_bad.json");
-    std::fs::write(&scene, GOOD).unwrap();
     let out = bin()
         .env("GLYPHMARCH_VULKAN_API", "1.4")
         .args(["render", "--out"])

@@ -242,11 +242,23 @@ fn wayland_window_matches_the_headless_render() {
     let w = Weston::start("wayland");
     let dir = out_dir("wayland");
     let scene = grid_scene(&dir);
-    let shot = dir.join("view_sdf.png");
-    let mut cmd = w.command();
+    window_matches_headless(w.command(), &dir, &scene, "sdf", "wayland sdf");
+}
+
+/// Shows `scene` with `method` in a 320×240 window for 8 frames through `cmd` (the display
+/// chosen by its environment) and compares the screenshot with the headless render: zero
+/// validation messages, the swapchain's size, coverage IoU ≥ 0.99. Returns the run's stderr.
+fn window_matches_headless(
+    mut cmd: Command,
+    dir: &Path,
+    scene: &Path,
+    method: &str,
+    label: &str,
+) -> String {
+    let shot = dir.join(format!("view_{method}.png"));
     cmd.arg("view")
-        .arg(&scene)
-        .args(["--method", "sdf", "--size", "320x240", "--frames", "8"])
+        .arg(scene)
+        .args(["--method", method, "--size", "320x240", "--frames", "8"])
         .arg("--screenshot")
         .arg(&shot)
         .arg("--validation");
@@ -255,7 +267,12 @@ fn wayland_window_matches_the_headless_render() {
     assert!(stderr.contains("viewer: 8 frames"), "{stderr}");
     let window = read_png(&shot);
     assert_eq!((window.width, window.height), (320, 240));
-    let offscreen = headless(&scene, "sdf", "320x240", &dir.join("render_sdf.png"));
+    let offscreen = headless(
+        scene,
+        method,
+        "320x240",
+        &dir.join(format!("render_{method}.png")),
+    );
     let iou = coverage_iou(&window, &offscreen);
     let differing = window
         .rgba
@@ -263,8 +280,9 @@ fn wayland_window_matches_the_headless_render() {
         .zip(offscreen.rgba.chunks_exact(4))
         .filter(|(p, q)| p[..3] != q[..3])
         .count();
-    eprintln!("wayland sdf: coverage IoU {iou:.5}, {differing} pixels differ");
-    assert!(iou >= 0.99, "IoU {iou}");
+    eprintln!("{label}: coverage IoU {iou:.5}, {differing} pixels differ");
+    assert!(iou >= 0.99, "{label}: IoU {iou}");
+    stderr
 }
 
 #[test]
@@ -273,35 +291,8 @@ fn window_frames_match_the_headless_render() {
     let dir = out_dir("match");
     let scene = grid_scene(&dir);
     for method in ["sdf", "poly724"] {
-        let shot = dir.join(format!("view_{method}.png"));
-        let mut cmd = x.command();
-        cmd.arg("view")
-            .arg(&scene)
-            .args(["--method", method, "--size", "320x240", "--frames", "8"])
-            .arg("--screenshot")
-            .arg(&shot)
-            .arg("--validation");
-        let stderr = assert_clean_run(&run(cmd));
-        assert!(stderr.contains("swapchain: 320x240"), "{stderr}");
-        assert!(stderr.contains("viewer: 8 frames"), "{stderr}");
+        let stderr = window_matches_headless(x.command(), &dir, &scene, method, method);
         assert!(stderr.contains("average"), "{stderr}");
-        let window = read_png(&shot);
-        assert_eq!((window.width, window.height), (320, 240));
-        let offscreen = headless(
-            &scene,
-            method,
-            "320x240",
-            &dir.join(format!("render_{method}.png")),
-        );
-        let iou = coverage_iou(&window, &offscreen);
-        let differing = window
-            .rgba
-            .chunks_exact(4)
-            .zip(offscreen.rgba.chunks_exact(4))
-            .filter(|(p, q)| p[..3] != q[..3])
-            .count();
-        eprintln!("{method}: coverage IoU {iou:.5}, {differing} pixels differ");
-        assert!(iou >= 0.99, "{method}: IoU {iou}");
     }
 }
 

@@ -139,11 +139,7 @@ impl Context {
         let has_layer = layers
             .iter()
             .any(|l| l.layer_name_as_c_str().ok() == Some(VALIDATION_LAYER));
-        let has_extension = |name: &CStr| {
-            extensions
-                .iter()
-                .any(|e| e.extension_name_as_c_str().ok() == Some(name))
-        };
+        let has_extension = |name: &CStr| lists(&extensions, name);
         let has_debug_utils = has_extension(ash::ext::debug_utils::NAME);
         // With it, a current loader also lists portability drivers (MoltenVK); without it,
         // it hides them.
@@ -542,6 +538,13 @@ impl Drop for Context {
     }
 }
 
+/// Whether an extension list (instance or device) names `name`.
+fn lists(extensions: &[vk::ExtensionProperties], name: &CStr) -> bool {
+    extensions
+        .iter()
+        .any(|e| e.extension_name_as_c_str().ok() == Some(name))
+}
+
 fn describe(
     instance: &ash::Instance,
     physical: vk::PhysicalDevice,
@@ -592,11 +595,7 @@ fn describe(
     // SAFETY: enumeration on a valid physical device; a failure reads as "no extensions".
     let extensions =
         unsafe { instance.enumerate_device_extension_properties(physical) }.unwrap_or_default();
-    let has_extension = |name: &CStr| {
-        extensions
-            .iter()
-            .any(|e| e.extension_name_as_c_str().ok() == Some(name))
-    };
+    let has_extension = |name: &CStr| lists(&extensions, name);
     let has_khr = V1_2_EXTENSIONS.iter().all(|e| has_extension(e));
     let path = request.path_for(api, has_khr);
     // SAFETY: query on a valid physical device.
