@@ -1,30 +1,134 @@
-//! Links the static glslang and SPIRV-Tools archives that Debian 12 ships (packages
-//! libshaderc-dev, glslang-dev, spirv-tools). Debian's shared libshaderc leaves glslang symbols
-//! undefined, and building shaderc from source takes over ten minutes on two cores, so the
-//! `shaderc` crate is used with `prefer-static-linking` and these archives complete the link.
+//! The engine's build: every shader variant compiled to SPIR-V (for both API paths) and embedded
+//! in the binary, and the commit recorded for result files.
+//!
+//! Shaders are compiled here, with shaderc (glslang), so that nothing compiles GLSL at run time
+//! and a shader error stops the build naming file and line (`shaders/x.frag:12: error: ...`).
+//! The shaderc crate finds shaderc its own way (`SHADERC_LIB_DIR`, the LunarG SDK's
+//! `VULKAN_SDK`, pkg-config, the system library folder); `glyphmarch-glslang-link` adds
+//! glslang's archives only where the system's shaderc archive lacks them (Debian, Ubuntu).
+
+#[path = "build/shader_compile.rs"]
+mod shader_compile;
+#[path = "build/shader_variants.rs"]
+mod shader_variants;
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+// Loaded for its native libraries (the glslang archives shaderc needs on Debian); see its docs.
+use glyphmarch_glslang_link as _;
+
+/// The API paths shaders are compiled for, by the name `ApiPath::as_str` gives them.
+const API_PATHS: [(&str, bool); 2] = [("1.3", true), ("1.2", false)];
 
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
-    println!("cargo:rerun-if-env-changed=SHADERC_LIB_DIR");
-    let dir = std::env::var("SHADERC_LIB_DIR")
-        .unwrap_or_else(|_| "/usr/lib/x86_64-linux-gnu".to_string());
-    println!("cargo:rustc-link-search=native={dir}");
-    for lib in [
-        "glslang",
-        "MachineIndependent",
-        "GenericCodeGen",
-        "OSDependent",
-        "OGLCompiler",
-        "HLSL",
-        "SPIRV",
-        "glslang-default-resource-limits",
-        "SPIRV-Tools-opt",
-        "SPIRV-Tools",
-    ] {
-        println!("cargo:rustc-link-lib=static={lib}");
+    println!("cargo:rerun-if-changed=build");
+    // A folder: cargo reruns this script when any file under it changes.
+    println!("cargo:rerun-if-changed=../shaders");
+    let manifest = PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("set by cargo"));
+    let out = PathBuf::from(std::env::var_os("OUT_DIR").expect("set by cargo"));
+    if let Err(errors) = compile_shaders(&manifest.join("../shaders"), &out) {
+        eprintln!("{errors}");
+        std::process::exit(1);
     }
-    println!("cargo:rustc-link-lib=dylib=stdc++");
-    // The commit this build is made from, recorded in every result file (`build.commit`).
+    record_commit();
+}
+
+/// One compile: a variant for one API path.
+struct Job {
+    file: &'static str,
+    defines: Vec<(&'static str, &'static str)>,
+    api_path: &'static str,
+    vulkan_1_3: bool,
+}
+
+/// A job's SPIR-V or glslang's message, filled in by whichever thread ran it.
+type Outcome = std::sync::Mutex<Option<Result<Vec<u32>, String>>>;
+
+/// Compiles every listed variant for both API paths into `out/spirv/`, and writes
+/// `out/shaders.rs`: the table `vk/shader.rs` looks pipelines' shaders up in.
+fn compile_shaders(shaders: &Path, out: &Path) -> Result<(), String> {
+    let mut jobs: Vec<Job> = Vec::new();
+    let mut seen = std::collections::HashSet::new();
+    for (file, defines) in shader_variants::shader_variants() {
+        let key = (file, shader_variants::defines_key(&defines));
+        if seen.insert(key) {
+            for (api_path, vulkan_1_3) in API_PATHS {
+                jobs.push(Job {
+                    file,
+                    defines: defines.clone(),
+                    api_path,
+                    vulkan_1_3,
+                });
+            }
+        }
+    }
+    let read = |name: &str| std::fs::read_to_string(shaders.join(name)).ok();
+    let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<Outcome> = jobs.iter().map(|_| Default::default()).collect();
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(job) = jobs.get(i) else {
+                    break;
+                };
+                let result = match read(job.file) {
+                    Some(text) => shader_compile::compile_glsl(
+                        job.file,
+                        &text,
+                        &job.defines,
+                        job.vulkan_1_3,
+                        &read,
+                    ),
+                    None => Err(format!("shaders/{}: no such file", job.file)),
+                };
+                *results[i].lock().expect("no panics while held") = Some(result);
+            });
+        }
+    });
+    let spirv_dir = out.join("spirv");
+    std::fs::create_dir_all(&spirv_dir).map_err(|e| format!("{}: {e}", spirv_dir.display()))?;
+    let mut table = String::from(
+        "// Generated by engine/build.rs from engine/build/shader_variants.rs.\n\
+         pub(crate) const BUILT_SHADERS: &[BuiltShader] = &[\n",
+    );
+    let mut errors = String::new();
+    for (i, (job, result)) in jobs.iter().zip(results).enumerate() {
+        let (file, path) = (job.file, job.api_path);
+        let key = shader_variants::defines_key(&job.defines);
+        match result.into_inner().expect("no panics while held") {
+            Some(Ok(words)) => {
+                let spv = spirv_dir.join(format!("{i:03}-{}.spv", file.replace('/', "_")));
+                let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+                std::fs::write(&spv, bytes).map_err(|e| format!("{}: {e}", spv.display()))?;
+                let _ = writeln!(
+                    table,
+                    "    BuiltShader {{ file: {file:?}, defines: {key:?}, api_path: {path:?}, \
+                     spirv: include_bytes!({:?}) }},",
+                    spv.display().to_string()
+                );
+            }
+            Some(Err(e)) => {
+                // The same error for the other API path would only repeat it.
+                if !errors.contains(&e) {
+                    let _ = writeln!(errors, "{e}");
+                }
+            }
+            None => unreachable!("every job ran"),
+        }
+    }
+    if !errors.is_empty() {
+        return Err(format!("shader compilation failed:\n{errors}"));
+    }
+    table.push_str("];\n");
+    std::fs::write(out.join("shaders.rs"), table).map_err(|e| format!("shaders.rs: {e}"))
+}
+
+/// The commit this build is made from, recorded in every result file (`build.commit`).
+fn record_commit() {
     let git = |args: &[&str]| {
         std::process::Command::new("git")
             .args(args)
@@ -50,7 +154,4 @@ fn main() {
             }
         }
     }
-    // Shaders are compiled at run time from sources embedded with include_str!; rebuild when
-    // they change.
-    println!("cargo:rerun-if-changed=../shaders");
 }

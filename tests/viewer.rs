@@ -296,6 +296,62 @@ fn window_frames_match_the_headless_render() {
     }
 }
 
+/// `view --preset`: the demos open as documented — the brain-sized grid (184,000 glyphs) and
+/// FURY's ROI (22,202 glyphs from the real data), drawn with splat in a 1024x768 window,
+/// turning, mailbox presentation asked for — and a missing data folder is an error naming the
+/// file and the variable, before any window opens.
+#[test]
+fn presets_open_the_demo_scenes() {
+    let x = Xvfb::start();
+    let mut cases = vec![("brain-grid", None, "viewer: 184000 glyphs, method splat")];
+    if let Some(data) = common::data_dir() {
+        cases.push(("roi", Some(data), "viewer: 22202 glyphs, method splat"));
+    }
+    for (preset, data, expect) in cases {
+        let mut cmd = x.command();
+        cmd.args(["view", "--preset", preset, "--frames", "3", "--validation"]);
+        if let Some(d) = &data {
+            cmd.env("GLYPHMARCH_DATA", d);
+        }
+        let stderr = assert_clean_run(&run(cmd));
+        assert!(stderr.contains(expect), "{preset}: {stderr}");
+        assert!(
+            stderr.contains("present mode mailbox requested, auto-rotation on"),
+            "{preset}: {stderr}"
+        );
+        assert!(stderr.contains("swapchain: 1024x768"), "{preset}: {stderr}");
+        assert!(stderr.contains("viewer: 3 frames"), "{preset}: {stderr}");
+    }
+    // Options beside a preset win.
+    let mut cmd = x.command();
+    cmd.args([
+        "view",
+        "--preset",
+        "brain-grid",
+        "--method",
+        "sdf",
+        "--size",
+        "320x240",
+        "--frames",
+        "2",
+        "--validation",
+    ]);
+    let stderr = assert_clean_run(&run(cmd));
+    assert!(stderr.contains("method sdf,"), "{stderr}");
+    assert!(stderr.contains("swapchain: 320x240"), "{stderr}");
+
+    let dir = out_dir("preset");
+    let mut cmd = x.command();
+    cmd.args(["view", "--preset", "roi", "--frames", "1"])
+        .env("GLYPHMARCH_DATA", &dir);
+    let out = run(cmd);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("roi_evals.nii.gz"), "{stderr}");
+    assert!(stderr.contains("GLYPHMARCH_DATA"), "{stderr}");
+    assert!(!stderr.contains("swapchain"), "{stderr}");
+}
+
 /// 100 cycles of resize / unannounced resize / minimise / resize, with validation on: every
 /// swapchain recreation (400 of them) and zero-size pause is clean, nothing leaks (the layer
 /// reports objects left alive at device destruction), and the run ends normally.

@@ -16,6 +16,7 @@ use glyphmarch::scene::info::SceneInfo;
 use glyphmarch::vk::surface::PresentMode;
 use glyphmarch::{Context, ContextOptions, Error, Method, Renderer, Scene};
 
+mod preset;
 mod window;
 
 #[derive(Parser)]
@@ -351,20 +352,27 @@ enum Command {
     /// Keys: 1-5 method (poly100, poly200, poly724, sdf, analytic), c cones, r auto-rotation,
     /// s screenshot, Esc quits. The title shows FPS, GPU ms and the glyph count.
     View {
-        /// The scene JSON (or give a tensor field with --evals/--evecs or --tensor).
-        #[arg(required_unless_present_any = ["evals", "tensor"])]
+        /// The scene JSON (or give a tensor field with --evals/--evecs or --tensor, or a
+        /// --preset).
+        #[arg(required_unless_present_any = ["evals", "tensor", "preset"])]
         scene: Option<PathBuf>,
         #[command(flatten)]
         field: FieldArgs,
-        /// The method drawn first (keys 1-5 switch), with its settings.
-        #[arg(long, default_value = "sdf")]
-        method: String,
+        /// A ready-made demo: brain-grid (184,000 tensor glyphs, a whole brain's voxel count)
+        /// or roi (FURY's DTI ROI from $GLYPHMARCH_DATA/fury-dmri), drawn with splat, turning,
+        /// in a 1024x768 window with mailbox presentation; --method, --present and --size
+        /// given beside it win.
+        #[arg(long, value_enum, conflicts_with_all = ["scene", "evals", "tensor"])]
+        preset: Option<preset::ViewPreset>,
+        /// The method drawn first (keys 1-5 switch), with its settings (default sdf).
+        #[arg(long)]
+        method: Option<String>,
         /// Initial window size WxH (default: the scene's `size`, else 512x512).
         #[arg(long, value_parser = parse_size)]
         size: Option<(u32, u32)>,
-        /// fifo (vsync), mailbox or immediate; unsupported modes fall back to fifo.
-        #[arg(long, default_value = "fifo")]
-        present: PresentMode,
+        /// fifo (vsync, the default), mailbox or immediate; unsupported modes fall back to fifo.
+        #[arg(long)]
+        present: Option<PresentMode>,
         /// none, frustum (default) or occlusion (GPU occlusion culling per glyph).
         #[arg(long, value_parser = parse_cull, default_value = "frustum")]
         cull: Culling,
@@ -568,6 +576,7 @@ fn run(cli: Cli) -> Result<(), Error> {
         Command::View {
             scene,
             field,
+            preset,
             method,
             size,
             present,
@@ -579,7 +588,14 @@ fn run(cli: Cli) -> Result<(), Error> {
             script_keys,
             device,
         } => {
-            let method: Method = method.parse()?;
+            let method: Method = method
+                .as_deref()
+                .unwrap_or(preset.map_or("sdf", |p| p.method()))
+                .parse()?;
+            let present = present
+                .or(preset.map(|p| p.present()))
+                .unwrap_or(PresentMode::Fifo);
+            let rotate = rotate || preset.is_some();
             if let Some(dir) = screenshot
                 .as_ref()
                 .and_then(|s| s.parent())
@@ -589,9 +605,13 @@ fn run(cli: Cli) -> Result<(), Error> {
                     return Err(Error::input(dir, "output directory does not exist"));
                 }
             }
-            let scene = load_scene(scene.as_deref(), &field)?;
+            let scene = match preset {
+                Some(p) => p.scene()?,
+                None => load_scene(scene.as_deref(), &field)?,
+            };
             let size = size
                 .or(scene.size)
+                .or(preset.map(|p| p.size()))
                 .unwrap_or(glyphmarch::scene::DEFAULT_SIZE);
             window::run(window::ViewOptions {
                 scene,

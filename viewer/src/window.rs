@@ -333,7 +333,8 @@ impl Viewer {
         renderer.prepare(self.method)?;
         let presenter = Presenter::new(&ctx, surface, self.options.present, self.window_size, 2)?;
         eprintln!(
-            "viewer: {} glyphs{}, method {}, {} frames in flight, present mode {} requested",
+            "viewer: {} glyphs{}, method {}, {} frames in flight, present mode {} requested, \
+             auto-rotation {}",
             renderer.glyph_count(),
             match renderer.cone_count() {
                 0 => String::new(),
@@ -341,7 +342,8 @@ impl Viewer {
             },
             self.method,
             presenter.frames_in_flight(),
-            self.options.present
+            self.options.present,
+            if self.rotate { "on" } else { "off" }
         );
         Ok(Running {
             presenter,

@@ -31,14 +31,6 @@ impl ApiPath {
             ApiPath::V1_2 => "1.2",
         }
     }
-
-    /// The SPIR-V environment shaders are compiled for (1.2: SPIR-V 1.5; 1.3: 1.6).
-    pub fn shader_env(self) -> shaderc::EnvVersion {
-        match self {
-            ApiPath::V1_3 => shaderc::EnvVersion::Vulkan1_3,
-            ApiPath::V1_2 => shaderc::EnvVersion::Vulkan1_2,
-        }
-    }
 }
 
 /// What the user asked for.

@@ -1,10 +1,10 @@
-//! GLSL → SPIR-V with shaderc (glslang), at run time from sources embedded in the binary.
+//! Shader modules from SPIR-V compiled when the crate was built.
 //!
-//! Run-time compilation lets a method add `#define`s without a rebuild and keeps one source of
-//! truth in `shaders/`; errors come back with the file and line glslang reports.
+//! `engine/build.rs` compiles every (shader, `#define`s) pair listed in
+//! `engine/build/shader_variants.rs` with shaderc (glslang), for both API paths, and embeds the
+//! words; nothing compiles GLSL at run time. A shader error stops the build naming file and line.
 
-use std::collections::HashMap;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, OnceLock};
 
 use ash::vk;
 
@@ -12,133 +12,66 @@ use super::api_path::ApiPath;
 use super::Context;
 use crate::error::{Error, Result, VkResultExt};
 
-/// `(path under shaders/, its text)`, embedded at build time.
-macro_rules! embed {
-    ($($name:literal),* $(,)?) => {
-        &[$(($name, include_str!(concat!("../../../shaders/", $name)))),*]
-    };
+// The build's variant list: the library uses its key function; the tests check the list.
+#[path = "../../build/shader_variants.rs"]
+#[cfg_attr(not(test), allow(dead_code))]
+mod variants;
+
+/// One compiled variant, embedded by the build.
+pub(crate) struct BuiltShader {
+    /// Path under `shaders/`.
+    file: &'static str,
+    /// Its defines as `variants::defines_key` writes them.
+    defines: &'static str,
+    /// `ApiPath::as_str` of the path it was compiled for.
+    api_path: &'static str,
+    /// Little-endian SPIR-V words.
+    spirv: &'static [u8],
 }
 
-/// Every shader file, by its path under `shaders/`.
-const SOURCES: &[(&str, &str)] = embed!(
-    "common/config.glsl",
-    "common/frame.glsl",
-    "common/glyph.glsl",
-    "common/box_ray.glsl",
-    "common/shading.glsl",
-    "common/splat.glsl",
-    "common/cull.glsl",
-    "ellipsoid_box.vert",
-    "ellipsoid_quad.vert",
-    "ellipsoid_sdf.frag",
-    "ellipsoid_analytic.frag",
-    "box_flat.frag",
-    "superquadric_sdf.frag",
-    "cone_box.vert",
-    "cone_sdf.frag",
-    "ellipsoid_mesh.vert",
-    "glyph_mesh.frag",
-    "ellipsoid_splat.comp",
-    "splat_resolve.vert",
-    "splat_resolve.frag",
-    "occlusion_cull.comp",
-    "depth_pyramid.comp",
-);
+include!(concat!(env!("OUT_DIR"), "/shaders.rs"));
 
-fn source(name: &str) -> Option<&'static str> {
-    SOURCES.iter().find(|(n, _)| *n == name).map(|(_, s)| *s)
-}
-
-/// Names of all embedded shader entry files (not the includes), for tests that compile all.
-pub fn shader_files() -> impl Iterator<Item = &'static str> {
-    SOURCES
-        .iter()
-        .map(|(n, _)| *n)
-        .filter(|n| !n.starts_with("common/"))
-}
-
-type Cache = Mutex<HashMap<(String, Vec<(String, String)>, &'static str), Arc<Vec<u32>>>>;
-
-/// Compiles `name` with `defines` for an API path's SPIR-V version, caching the result for the
-/// life of the process.
-pub fn compile(name: &str, defines: &[(&str, &str)], path: ApiPath) -> Result<Arc<Vec<u32>>> {
-    static CACHE: OnceLock<Cache> = OnceLock::new();
-    let key = (
-        name.to_string(),
-        defines
+/// The embedded SPIR-V, decoded to words once per process (index = `BUILT_SHADERS`' index).
+fn decoded() -> &'static [Arc<Vec<u32>>] {
+    static WORDS: OnceLock<Vec<Arc<Vec<u32>>>> = OnceLock::new();
+    WORDS.get_or_init(|| {
+        BUILT_SHADERS
             .iter()
-            .map(|(k, v)| (k.to_string(), v.to_string()))
-            .collect::<Vec<_>>(),
-        path.as_str(),
-    );
-    let cache = CACHE.get_or_init(Default::default);
-    if let Some(hit) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
-        return Ok(hit);
-    }
-    let words = Arc::new(compile_uncached(name, defines, path)?);
-    if let Ok(mut c) = cache.lock() {
-        c.insert(key, words.clone());
-    }
-    Ok(words)
-}
-
-/// Compiles GLSL text that is not one of the embedded files (tests use it to check that errors
-/// name the file and line).
-pub fn compile_source(name: &str, text: &str) -> Result<Vec<u32>> {
-    compile_text(name, text, &[], ApiPath::V1_3)
-}
-
-fn compile_uncached(name: &str, defines: &[(&str, &str)], path: ApiPath) -> Result<Vec<u32>> {
-    let text = source(name).ok_or_else(|| Error::Shader {
-        file: name.to_string(),
-        message: "no such embedded shader".into(),
-    })?;
-    compile_text(name, text, defines, path)
-}
-
-fn compile_text(
-    name: &str,
-    text: &str,
-    defines: &[(&str, &str)],
-    path: ApiPath,
-) -> Result<Vec<u32>> {
-    let err = |message: String| Error::Shader {
-        file: format!("shaders/{name}"),
-        message,
-    };
-    let kind = if name.ends_with(".vert") {
-        shaderc::ShaderKind::Vertex
-    } else if name.ends_with(".frag") {
-        shaderc::ShaderKind::Fragment
-    } else if name.ends_with(".comp") {
-        shaderc::ShaderKind::Compute
-    } else {
-        return Err(err(
-            "unknown shader stage (want .vert, .frag or .comp)".into()
-        ));
-    };
-    let compiler = shaderc::Compiler::new().map_err(|e| err(e.to_string()))?;
-    let mut options = shaderc::CompileOptions::new().map_err(|e| err(e.to_string()))?;
-    options.set_target_env(shaderc::TargetEnv::Vulkan, path.shader_env() as u32);
-    options.set_optimization_level(shaderc::OptimizationLevel::Performance);
-    for (k, v) in defines {
-        options.add_macro_definition(k, Some(v));
-    }
-    options.set_include_callback(|requested, _kind, _from, _depth| {
-        let path = requested.trim_start_matches("./");
-        source(path)
-            .map(|content| shaderc::ResolvedInclude {
-                resolved_name: format!("shaders/{path}"),
-                content: content.to_string(),
+            .map(|b| {
+                let words = b.spirv.chunks_exact(4);
+                Arc::new(
+                    words
+                        .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                        .collect(),
+                )
             })
-            .ok_or_else(|| format!("include \"{requested}\" not found under shaders/"))
-    });
-    // glslang prefixes messages with this name, so errors read "shaders/x.frag:12: error: ...".
-    let display = format!("shaders/{name}");
-    let artifact = compiler
-        .compile_into_spirv(text, kind, &display, "main", Some(&options))
-        .map_err(|e| err(e.to_string()))?;
-    Ok(artifact.as_binary().to_vec())
+            .collect()
+    })
+}
+
+/// The SPIR-V of `name` built with `defines` for an API path.
+pub fn spirv(name: &str, defines: &[(&str, &str)], path: ApiPath) -> Result<Arc<Vec<u32>>> {
+    let key = variants::defines_key(defines);
+    // About 130 entries, searched once per pipeline creation.
+    BUILT_SHADERS
+        .iter()
+        .position(|b| b.file == name && b.defines == key && b.api_path == path.as_str())
+        .map(|i| decoded()[i].clone())
+        .ok_or_else(|| {
+            Error::Internal(format!(
+                "shaders/{name} with defines [{key}] was not built for Vulkan {}: add the \
+                 pair to engine/build/shader_variants.rs",
+                path.as_str()
+            ))
+        })
+}
+
+/// Names of all shader entry files that were built (not the includes).
+pub fn shader_files() -> impl Iterator<Item = &'static str> {
+    let mut files: Vec<&'static str> = BUILT_SHADERS.iter().map(|b| b.file).collect();
+    files.sort_unstable();
+    files.dedup();
+    files.into_iter()
 }
 
 /// A compiled shader module, destroyed on drop.
@@ -149,9 +82,9 @@ pub struct ShaderModule {
 
 impl ShaderModule {
     pub fn new(ctx: &Arc<Context>, name: &str, defines: &[(&str, &str)]) -> Result<Self> {
-        let words = compile(name, defines, ctx.api_path())?;
+        let words = spirv(name, defines, ctx.api_path())?;
         let info = vk::ShaderModuleCreateInfo::default().code(&words);
-        // SAFETY: the code is SPIR-V from glslang for the device's API path.
+        // SAFETY: the code is SPIR-V from glslang, built for the device's API path.
         let raw = unsafe { ctx.device.create_shader_module(&info, None) }
             .vk_call("vkCreateShaderModule")?;
         ctx.set_name(raw, name);
@@ -169,27 +102,95 @@ impl Drop for ShaderModule {
     }
 }
 
+// The build's compile step, linked into the tests only (the library carries SPIR-V).
+#[cfg(test)]
+#[path = "../../build/shader_compile.rs"]
+mod shader_compile;
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    use glyphmarch_glslang_link as _;
+
     #[test]
-    fn every_embedded_shader_compiles() {
-        for name in shader_files() {
+    fn every_listed_variant_is_built_for_both_paths() {
+        let listed = variants::shader_variants();
+        assert!(listed.len() > 20);
+        for (file, defines) in &listed {
             for path in [ApiPath::V1_3, ApiPath::V1_2] {
-                compile_uncached(name, &[], path).unwrap_or_else(|e| panic!("{e}"));
-                compile_uncached(name, &[("DEBUG_OUTPUTS", "1")], path)
-                    .unwrap_or_else(|e| panic!("{e}"));
+                let words = spirv(file, defines, path).unwrap_or_else(|e| panic!("{e}"));
+                assert_eq!(words[0], 0x0723_0203, "{file}: not SPIR-V");
+                // SPIR-V 1.6 for Vulkan 1.3, 1.5 for 1.2 (the version word is 0x00MMmm00).
+                let minor = (words[1] >> 8) & 0xff;
+                assert_eq!(minor, if path == ApiPath::V1_3 { 6 } else { 5 }, "{file}");
             }
         }
+        // Every shader file is used by some pipeline.
+        let on_disk = std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../shaders"))
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().to_string())
+            .filter(|n| n.ends_with(".vert") || n.ends_with(".frag") || n.ends_with(".comp"))
+            .collect::<std::collections::BTreeSet<_>>();
+        let built = shader_files()
+            .map(String::from)
+            .collect::<std::collections::BTreeSet<_>>();
+        assert_eq!(on_disk, built);
+    }
+
+    #[test]
+    fn a_variant_not_built_is_an_error_naming_it() {
+        let err = spirv(
+            "ellipsoid_sdf.frag",
+            &[("NO_SUCH_SWITCH", "1")],
+            ApiPath::V1_3,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("ellipsoid_sdf.frag"), "{err}");
+        assert!(err.contains("NO_SUCH_SWITCH=1"), "{err}");
+        assert!(err.contains("shader_variants.rs"), "{err}");
+    }
+
+    #[test]
+    fn define_order_does_not_matter() {
+        let a = spirv(
+            "ellipsoid_quad.vert",
+            &[("QUAD_PROXY", "1"), ("DEBUG_OUTPUTS", "1")],
+            ApiPath::V1_3,
+        )
+        .unwrap();
+        let b = spirv(
+            "ellipsoid_quad.vert",
+            &[("DEBUG_OUTPUTS", "1"), ("QUAD_PROXY", "1")],
+            ApiPath::V1_3,
+        )
+        .unwrap();
+        assert!(Arc::ptr_eq(&a, &b));
     }
 
     #[test]
     fn errors_name_the_file_and_line() {
-        let err = compile_source("broken.frag", "#version 450\nvoid main() {\n  x = 1;\n}\n")
-            .unwrap_err()
-            .to_string();
+        let err = shader_compile::compile_glsl(
+            "broken.frag",
+            "#version 450\nvoid main() {\n  x = 1;\n}\n",
+            &[],
+            true,
+            &|_| None,
+        )
+        .unwrap_err();
         assert!(err.contains("shaders/broken.frag:3"), "{err}");
         assert!(err.contains("'x'"), "{err}");
+        let err = shader_compile::compile_glsl(
+            "inc.frag",
+            "#version 450\n#extension GL_GOOGLE_include_directive : require\n\
+             #include \"common/missing.glsl\"\nvoid main() {}\n",
+            &[],
+            true,
+            &|_| None,
+        )
+        .unwrap_err();
+        assert!(err.contains("common/missing.glsl"), "{err}");
     }
 }

@@ -1,0 +1,90 @@
+//! Every (shader file, `#define`s) the engine creates a pipeline from: the build script compiles
+//! exactly these, for both API paths, into the binary. A pipeline asking for a pair not listed
+//! here fails with an error naming it and this file (the GPU tests create every pipeline).
+//!
+//! Defines are the switches the GLSL reads (`#ifdef`): each pipeline below lists its own.
+
+/// `(file under shaders/, defines)`; duplicates are removed by the caller.
+pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>)> {
+    let mut out = Vec::new();
+    // Each pipeline exists with and without the debug attachment (normal, steps, size), used by
+    // `accuracy` and the stability tests.
+    for debug in [false, true] {
+        let base: Vec<(&str, &str)> = if debug {
+            vec![("DEBUG_OUTPUTS", "1")]
+        } else {
+            Vec::new()
+        };
+        let with = |extra: &[(&'static str, &'static str)]| {
+            let mut d = base.clone();
+            d.extend_from_slice(extra);
+            d
+        };
+        let mut add = |files: &[&'static str], defines: Vec<(&'static str, &'static str)>| {
+            for f in files {
+                out.push((*f, defines.clone()));
+            }
+        };
+        // Polygon glyphs (render/mesh.rs).
+        add(&["ellipsoid_mesh.vert", "glyph_mesh.frag"], with(&[]));
+        // Proxies (render/box_proxy.rs): boxes and tight quads around each glyph.
+        let fragments = [
+            "ellipsoid_sdf.frag",
+            "ellipsoid_analytic.frag",
+            "box_flat.frag",
+            "superquadric_sdf.frag",
+        ];
+        add(&["ellipsoid_box.vert"], with(&[]));
+        add(&fragments, with(&[]));
+        add(&["ellipsoid_quad.vert"], with(&[("QUAD_PROXY", "1")]));
+        add(&fragments, with(&[("QUAD_PROXY", "1")]));
+        add(
+            &["ellipsoid_quad.vert", "superquadric_sdf.frag"],
+            with(&[("QUAD_PROXY", "1"), ("QUAD_BOUNDS_BOX", "1")]),
+        );
+        add(&["cone_box.vert", "cone_sdf.frag"], with(&[]));
+        // The compute splat (render/splat.rs): its march, the resolve pass, and the raster half
+        // for the glyphs too large to splat, in quads.
+        let marches: [(&str, Vec<(&'static str, &'static str)>); 3] = [
+            ("ellipsoid_analytic.frag", vec![]),
+            (
+                "ellipsoid_sdf.frag",
+                vec![("SPLAT_MARCH_SDF", "1"), ("SPLAT_MARCH_BOUND", "0")],
+            ),
+            (
+                "ellipsoid_sdf.frag",
+                vec![("SPLAT_MARCH_SDF", "1"), ("SPLAT_MARCH_BOUND", "2")],
+            ),
+        ];
+        for (raster_fragment, march) in marches {
+            let splat = with(&march);
+            add(
+                &[
+                    "ellipsoid_splat.comp",
+                    "splat_resolve.vert",
+                    "splat_resolve.frag",
+                ],
+                splat.clone(),
+            );
+            let mut raster = splat;
+            raster.extend_from_slice(&[
+                ("SPLAT_PARAMS", "1"),
+                ("LISTED_INSTANCES", "1"),
+                ("QUAD_PROXY", "1"),
+            ]);
+            add(&["ellipsoid_quad.vert", raster_fragment], raster);
+        }
+    }
+    // Occlusion culling (render/occlusion.rs).
+    out.push(("occlusion_cull.comp", Vec::new()));
+    out.push(("depth_pyramid.comp", Vec::new()));
+    out
+}
+
+/// The lookup key of a define set: sorted by name, `A=1,B=2`, so that the order a pipeline
+/// pushes its defines in does not matter.
+pub fn defines_key(defines: &[(&str, &str)]) -> String {
+    let mut d: Vec<String> = defines.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    d.sort();
+    d.join(",")
+}
