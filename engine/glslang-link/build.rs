@@ -37,6 +37,9 @@ fn main() {
         println!("cargo:rerun-if-env-changed={var}");
     }
     println!("cargo:rerun-if-changed=build.rs");
+    if std::env::var_os("CARGO_FEATURE_SHADERC_FROM_SOURCE").is_some() {
+        return;
+    }
     let Some(dir) = shaderc_folder() else {
         return;
     };

@@ -213,7 +213,9 @@ impl RenderTarget {
 
     /// Starts rendering into the target, cleared to `background` and depth 0 (reversed-Z).
     /// The previous contents are discarded (old layout UNDEFINED), after any earlier frame's
-    /// attachment writes and read-back copies.
+    /// attachment writes and read-back copies. The frames in flight share this target, so the
+    /// transition (itself a write) waits for the previous frame's attachment writes and makes
+    /// them available first (write-after-write; the newer validation layers check it).
     pub fn begin(&self, cmd: vk::CommandBuffer, background: [f32; 3]) {
         use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
         let mut transitions: Vec<ImageTransition> = self
@@ -224,7 +226,7 @@ impl RenderTarget {
                 from: vk::ImageLayout::UNDEFINED,
                 to: vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
                 src_stage: S::COLOR_ATTACHMENT_OUTPUT | S::COPY,
-                src_access: A::empty(),
+                src_access: A::COLOR_ATTACHMENT_WRITE,
                 dst_stage: S::COLOR_ATTACHMENT_OUTPUT,
                 dst_access: A::COLOR_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_READ,
             })
@@ -235,7 +237,7 @@ impl RenderTarget {
             from: vk::ImageLayout::UNDEFINED,
             to: vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
             src_stage: S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS | S::COPY,
-            src_access: A::empty(),
+            src_access: A::DEPTH_STENCIL_ATTACHMENT_WRITE,
             dst_stage: S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
             dst_access: A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
         });
