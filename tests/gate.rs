@@ -375,12 +375,15 @@ fn ab_passes_an_identical_build_and_trips_on_a_slow_one() {
     }
     assert!(d.join("same/summary.json").exists() && d.join("same/frames.csv").exists());
 
-    // Against a reference that is ~3× faster on sdf: trips by timing alone.
+    // Against a reference that is ~3× faster on sdf (it draws the bare boxes, relabelled):
+    // trips on timing. The same vertices; fragments equal where the driver counts fragment
+    // shader invocations before the depth test (lavapipe 22.3); lavapipe 25 counts the boxes'
+    // early-Z-culled fragments out, so only the timing verdict is asserted.
     let fast = fast_reference(&d);
     let (o, rep) = ab(&d.join("slow"), &fast, "sdf", "50%");
     assert_eq!(o.status.code(), Some(3), "{}", text(&o));
     let c = &rep["cells"][0];
-    assert_eq!(c["fragments"], c["baseline_fragments"], "{c}");
+    assert_eq!(c["vertices"], c["baseline_vertices"], "{c}");
     assert!(c["verdict"].as_str().unwrap().starts_with("slower"), "{c}");
 
     // A reference that is not a glyphmarch bench fails clearly.

@@ -445,8 +445,18 @@ fn roi_cases() -> Vec<Case> {
     v
 }
 
-/// Mismatched pixels that are not next to a silhouette of the exact image.
-fn off_silhouette(got: &[bool], exact: &[Option<ExactHit>], w: u32, h: u32) -> usize {
+/// Mismatched pixels that are not on a silhouette of the exact image: neither next to a pixel
+/// whose centre the exact image sees differently, nor a pixel that the silhouette crosses
+/// between sample points (`straddles`: a glyph smaller than a pixel can touch a pixel's square
+/// without covering its centre or any neighbour's, and a ray within the SDF's hit tolerance of
+/// it is drawn).
+fn off_silhouette(
+    got: &[bool],
+    exact: &[Option<ExactHit>],
+    w: u32,
+    h: u32,
+    straddles: impl Fn(u32, u32) -> bool,
+) -> usize {
     let want = |i: i64, j: i64| -> Option<bool> {
         (i >= 0 && j >= 0 && i < w as i64 && j < h as i64)
             .then(|| exact[(j * w as i64 + i) as usize].is_some())
@@ -459,13 +469,30 @@ fn off_silhouette(got: &[bool], exact: &[Option<ExactHit>], w: u32, h: u32) -> u
             if got[k] != t {
                 let boundary = (-1..=1)
                     .any(|dj| (-1..=1).any(|di| want(i + di, j + dj).is_some_and(|n| n != t)));
-                if !boundary {
+                if !boundary && !straddles(i as u32, j as u32) {
                     n += 1;
                 }
             }
         }
     }
     n
+}
+
+/// Whether the exact coverage changes inside pixel (i, j): 4×4 rays across its square, cast
+/// against the ellipsoids with the tests' own f64 caster (`common::intersect`).
+fn pixel_straddles(camera: &Camera, glyphs: &[Ellipsoid], i: u32, j: u32) -> bool {
+    let mut seen = [false; 2];
+    for sj in 0..4 {
+        for si in 0..4 {
+            let (di, dj) = ((si as f64 - 1.5) / 4.0, (sj as f64 - 1.5) / 4.0);
+            let d = camera.ray(i as f64 + di, j as f64 + dj, SIZE.0, SIZE.1);
+            let hit = glyphs
+                .iter()
+                .any(|e| common::intersect(e, camera.eye, d, 0.0).is_some());
+            seen[hit as usize] = true;
+        }
+    }
+    seen[0] && seen[1]
 }
 
 #[test]
@@ -504,7 +531,10 @@ fn stability_at_the_extremes() {
             let img = renderer.render(method, &case.camera).unwrap();
             let row = compare(method, &img, &reference, scene.background, &eye_dirs);
             let got = img.coverage(scene.background);
-            let stray = off_silhouette(&got, &reference.hits, SIZE.0, SIZE.1);
+            // Cones have no f64 caster here: their mismatches are judged at pixel centres.
+            let stray = off_silhouette(&got, &reference.hits, SIZE.0, SIZE.1, |i, j| {
+                case.cones.is_empty() && pixel_straddles(&case.camera, &scene.listed, i, j)
+            });
             let min_iou = match method {
                 Method::Sdf(_) => case.tol.sdf_iou,
                 Method::Analytic(_) => case.tol.analytic_iou,
