@@ -548,9 +548,12 @@ fn present_modes_and_title_readout() {
     let mut title = None;
     while start.elapsed() < Duration::from_secs(120) && title.is_none() {
         std::thread::sleep(Duration::from_millis(200));
+        // The title holds UTF-8 (em dashes): in the C locale Debian 13's xwininfo prints
+        // "failure in conversion" instead of it.
         if let Ok(out) = Command::new("xwininfo")
             .args(["-root", "-tree"])
             .env("DISPLAY", &x.display)
+            .env("LC_ALL", "C.UTF-8")
             .output()
         {
             title = String::from_utf8_lossy(&out.stdout)
