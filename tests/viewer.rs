@@ -662,8 +662,11 @@ fn losing_the_display_mid_run_exits_1() {
     seen.push_str(&rest);
     assert_eq!(status.code(), Some(1), "{seen}");
     assert!(!seen.contains("panicked"), "{seen}");
+    // Our message when winit reports the loss first; libX11's own ("XIO: fatal IO error 9 ...
+    // on X server ":0"", then exit 1) when Xlib notices first, which Debian 13's libX11 often
+    // does.
     assert!(
-        seen.contains("broken") || seen.contains("error:"),
+        seen.contains("broken") || seen.contains("error:") || seen.contains("fatal IO error"),
         "no message about the lost display: {seen}"
     );
 }
