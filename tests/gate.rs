@@ -305,18 +305,23 @@ fn instructions_repeat_and_gate_exactly() {
     assert!(why.contains("Some Other CPU"), "{why}");
 }
 
-/// A stand-in "reference build" for A/B: the real binary drawing bare boxes where asked for
-/// sdf, its results relabelled sdf. Same proxies, so the same counters: only the timing says
-/// that the build under test (real sdf, ~3× the work) is slower.
+/// A reference that does exactly the same work (this binary, the same arguments) and reports
+/// it 3× faster: its summary's GPU times divided by 3 (awk, on the pretty-printed JSON). The
+/// counters stay equal by construction, on any driver, so the gate can only trip on timing.
 fn fast_reference(d: &Path) -> PathBuf {
     let script = d.join("fast-reference.sh");
     std::fs::write(
         &script,
         format!(
             "#!/bin/sh\nset -e\nout=$(printf '%s\\n' \"$@\" | sed -n '/^--out$/{{n;p}}')\n\
-             {} $(printf '%s\\n' \"$@\" | sed 's/^sdf$/boxes/')\n\
-             sed -i 's/\"method\": \"boxes\"/\"method\": \"sdf\"/' \"$out/summary.json\" \"$out/frames.csv\"\n\
-             sed -i 's/^boxes,/sdf,/' \"$out/frames.csv\"\n",
+             {} \"$@\"\n\
+             awk '/\"gpu_ms\": {{/ {{ g = 1; print; next }}\n\
+                  g && /}}/ {{ g = 0 }}\n\
+                  g && /\":/ {{ split($0, a, \": \"); v = a[2]; c = \"\";\n\
+                               if (v ~ /,$/) {{ c = \",\"; sub(/,$/, \"\", v) }}\n\
+                               printf \"%s: %.9g%s\\n\", a[1], v / 3, c; next }}\n\
+                  {{ print }}' \"$out/summary.json\" > \"$out/summary.scaled\"\n\
+             mv \"$out/summary.scaled\" \"$out/summary.json\"\n",
             bin()
         ),
     )
@@ -375,14 +380,12 @@ fn ab_passes_an_identical_build_and_trips_on_a_slow_one() {
     }
     assert!(d.join("same/summary.json").exists() && d.join("same/frames.csv").exists());
 
-    // Against a reference that is ~3× faster on sdf (it draws the bare boxes, relabelled):
-    // trips on timing. The same vertices; fragments equal where the driver counts fragment
-    // shader invocations before the depth test (lavapipe 22.3); lavapipe 25 counts the boxes'
-    // early-Z-culled fragments out, so only the timing verdict is asserted.
+    // Against a reference that reports the same work 3× faster: trips by timing alone.
     let fast = fast_reference(&d);
     let (o, rep) = ab(&d.join("slow"), &fast, "sdf", "50%");
     assert_eq!(o.status.code(), Some(3), "{}", text(&o));
     let c = &rep["cells"][0];
+    assert_eq!(c["fragments"], c["baseline_fragments"], "{c}");
     assert_eq!(c["vertices"], c["baseline_vertices"], "{c}");
     assert!(c["verdict"].as_str().unwrap().starts_with("slower"), "{c}");
 
