@@ -186,11 +186,9 @@ impl Context {
         if options.validation {
             create = create.push_next(&mut validation_features);
         }
-        let loader = loader_lock();
         // SAFETY: every pointer in `create` points into locals that outlive the call.
         let instance =
             unsafe { entry.create_instance(&create, None) }.vk_call("vkCreateInstance")?;
-        drop(loader);
 
         let validation = Box::<ValidationLog>::default();
         let messenger = if has_debug_utils && options.validation {
@@ -429,11 +427,9 @@ impl Context {
                 .push_next(&mut e_s2)
                 .push_next(&mut e_m4),
         };
-        let loader = loader_lock();
         // SAFETY: all pointers in `create` point at locals alive for the call.
         let device = unsafe { instance.create_device(chosen.physical, &create, None) }
             .vk_call("vkCreateDevice")?;
-        drop(loader);
         let mut chosen = chosen;
         chosen.info.pipeline_statistics = stats;
         chosen.info.buffer_device_address = visibility;
@@ -458,7 +454,6 @@ impl Context {
         let info = vk::DebugUtilsObjectNameInfoEXT::default()
             .object_handle(handle)
             .object_name(&name);
-        let _loader = loader_lock();
         // SAFETY: the handle belongs to this device; naming cannot affect rendering.
         let _ = unsafe { debug.set_debug_utils_object_name(&info) };
     }
@@ -534,7 +529,6 @@ impl Drop for Context {
         unsafe {
             let _ = self.device.device_wait_idle();
             ManuallyDrop::drop(&mut self.allocator);
-            let _loader = loader_lock();
             self.device.destroy_device(None);
             if let Some((loader, m)) = self.messenger.take() {
                 loader.destroy_debug_utils_messenger(m, None);
@@ -542,17 +536,6 @@ impl Drop for Context {
             self.instance.destroy_instance(None);
         }
     }
-}
-
-/// Serialises the calls through which the Vulkan loader walks or changes its process-wide list
-/// of instances and devices: instance and device creation and destruction, and object naming
-/// (the loader's `vkSetDebugUtilsObjectNameEXT` terminator searches every instance's devices
-/// without a lock, and crashed on Debian 13's loader 1.4.309 while another thread's context was
-/// being made or torn down — the tests run contexts on parallel threads; wgpu#5270 reports the
-/// same crash on loader 1.4.313). Uncontended in a program with one context.
-fn loader_lock() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
 /// Whether an extension list (instance or device) names `name`.
