@@ -44,12 +44,10 @@ fn short_bench_writes_four_consistent_files() {
         .arg(&dir)
         .output()
         .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stderr}");
+    let stderr = common::assert_succeeded(&out);
     assert!(!stderr.contains("[vulkan validation]"), "{stderr}");
 
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let summary = common::read_json(&dir.join("summary.json"));
     for key in ["name", "type", "driver", "api"] {
         assert!(
             summary["device"][key].is_string(),
@@ -198,14 +196,8 @@ fn frustum_culling_drops_vertices_and_keeps_the_image() {
             .args(extra)
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let s: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
-                .unwrap();
+        common::assert_succeeded(&out);
+        let s = common::read_json(&dir.join("summary.json"));
         s["cells"]
             .as_array()
             .unwrap()

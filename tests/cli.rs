@@ -210,13 +210,8 @@ fn vulkan_api_paths_draw_the_same_image() {
         .arg(&dir)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    common::assert_succeeded(&out);
+    let summary = common::read_json(&dir.join("summary.json"));
     assert_eq!(summary["device"]["api_path"], "1.2");
     let out = bin()
         .env("GLYPHMARCH_VULKAN_API", "1.4")

@@ -9,8 +9,12 @@
 //!
 //! Exit status 3 means "regression".
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+
+use common::read_json;
 
 fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_glyphmarch")
@@ -60,10 +64,6 @@ fn bench(out: &Path, extra: &[&str]) -> Output {
         .args(extra)
         .output()
         .unwrap()
-}
-
-fn read_json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
 fn write_json(path: &Path, v: &serde_json::Value) {

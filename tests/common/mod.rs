@@ -21,6 +21,18 @@ pub fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_glyphmarch"))
 }
 
+/// Asserts that a command succeeded; its stderr (shown when it did not).
+pub fn assert_succeeded(out: &std::process::Output) -> String {
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{stderr}");
+    stderr
+}
+
+/// A JSON file the command under test wrote (`summary.json`, `accuracy.json`).
+pub fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
 /// Asserts a clean failure of a command: exit status 1 (or 2 for argument errors), no panic,
 /// and `needle` in the error message.
 pub fn assert_fails_with(out: &std::process::Output, needle: &str) {

@@ -66,14 +66,6 @@ pub fn spirv(name: &str, defines: &[(&str, &str)], path: ApiPath) -> Result<Arc<
         })
 }
 
-/// Names of all shader entry files that were built (not the includes).
-pub fn shader_files() -> impl Iterator<Item = &'static str> {
-    let mut files: Vec<&'static str> = BUILT_SHADERS.iter().map(|b| b.file).collect();
-    files.sort_unstable();
-    files.dedup();
-    files.into_iter()
-}
-
 /// A compiled shader module, destroyed on drop.
 pub struct ShaderModule {
     ctx: Arc<Context>,
@@ -112,6 +104,14 @@ mod tests {
     use super::*;
 
     use glyphmarch_glslang_link as _;
+
+    /// Names of all shader entry files that were built (not the includes).
+    fn shader_files() -> impl Iterator<Item = &'static str> {
+        let mut files: Vec<&'static str> = BUILT_SHADERS.iter().map(|b| b.file).collect();
+        files.sort_unstable();
+        files.dedup();
+        files.into_iter()
+    }
 
     #[test]
     fn every_listed_variant_is_built_for_both_paths() {
