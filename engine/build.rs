@@ -18,8 +18,9 @@ use std::path::{Path, PathBuf};
 // Loaded for its native libraries (the glslang archives shaderc needs on Debian); see its docs.
 use glyphmarch_glslang_link as _;
 
-/// The API paths shaders are compiled for, by the name `ApiPath::as_str` gives them.
-const API_PATHS: [(&str, bool); 2] = [("1.3", true), ("1.2", false)];
+/// The API paths shaders are compiled for, by the name `ApiPath::as_str` gives them (1.3:
+/// SPIR-V 1.6, 1.2: SPIR-V 1.5).
+const API_PATHS: [&str; 2] = ["1.3", "1.2"];
 
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
@@ -40,7 +41,6 @@ struct Job {
     file: &'static str,
     defines: Vec<(&'static str, &'static str)>,
     api_path: &'static str,
-    vulkan_1_3: bool,
 }
 
 /// A job's SPIR-V or glslang's message, filled in by whichever thread ran it.
@@ -54,12 +54,11 @@ fn compile_shaders(shaders: &Path, out: &Path) -> Result<(), String> {
     for (file, defines) in shader_variants::shader_variants() {
         let key = (file, shader_variants::defines_key(&defines));
         if seen.insert(key) {
-            for (api_path, vulkan_1_3) in API_PATHS {
+            for api_path in API_PATHS {
                 jobs.push(Job {
                     file,
                     defines: defines.clone(),
                     api_path,
-                    vulkan_1_3,
                 });
             }
         }
@@ -80,7 +79,7 @@ fn compile_shaders(shaders: &Path, out: &Path) -> Result<(), String> {
                         job.file,
                         &text,
                         &job.defines,
-                        job.vulkan_1_3,
+                        job.api_path == "1.3",
                         &read,
                     ),
                     None => Err(format!("shaders/{}: no such file", job.file)),
