@@ -127,6 +127,16 @@ struct Candidate {
 
 impl Context {
     pub fn new(options: &ContextOptions) -> Result<Arc<Self>> {
+        let ctx = {
+            let _loader = loader_lock();
+            Self::create(options)?
+        };
+        ctx.set_name(ctx.queue, "main queue");
+        Ok(Arc::new(ctx))
+    }
+
+    /// Instance, device selection and device: run under the loader lock.
+    fn create(options: &ContextOptions) -> Result<Self> {
         // SAFETY: loading the system Vulkan loader; failure is reported, not assumed.
         let entry = unsafe { ash::Entry::load() }.map_err(|e| Error::Loader(e.to_string()))?;
 
@@ -268,8 +278,7 @@ impl Context {
                     info: candidate.info,
                     validation,
                 };
-                ctx.set_name(ctx.queue, "main queue");
-                Ok(Arc::new(ctx))
+                Ok(ctx)
             }
             Err(e) => {
                 if let Some((loader, m)) = &messenger {
@@ -454,6 +463,7 @@ impl Context {
         let info = vk::DebugUtilsObjectNameInfoEXT::default()
             .object_handle(handle)
             .object_name(&name);
+        let _loader = loader_lock();
         // SAFETY: the handle belongs to this device; naming cannot affect rendering.
         let _ = unsafe { debug.set_debug_utils_object_name(&info) };
     }
@@ -526,6 +536,7 @@ impl Drop for Context {
     fn drop(&mut self) {
         // SAFETY: teardown in reverse creation order, after the device is idle; resources hold an
         // Arc<Context>, so none outlive this.
+        let _loader = loader_lock();
         unsafe {
             let _ = self.device.device_wait_idle();
             ManuallyDrop::drop(&mut self.allocator);
@@ -536,6 +547,19 @@ impl Drop for Context {
             self.instance.destroy_instance(None);
         }
     }
+}
+
+/// Serialises what makes the Vulkan loader walk or change its process-wide state: making a
+/// context (instance creation, device enumeration — which loads every installed driver and
+/// unloads the unused ones — and device creation), destroying one, and object naming (the
+/// loader's `vkSetDebugUtilsObjectNameEXT` searches every instance's devices). On Debian 13
+/// (loader 1.4.309, a dozen Mesa drivers installed) a test binary making contexts on parallel
+/// threads crashed in `vkGetDeviceProcAddr` or the naming call while another thread's
+/// `vkEnumeratePhysicalDevices` was unloading a driver. Contexts are made rarely, so the lock
+/// costs nothing a frame; naming happens at resource creation, uncontended with one context.
+fn loader_lock() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
 /// Whether an extension list (instance or device) names `name`.
