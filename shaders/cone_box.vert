@@ -31,14 +31,18 @@ void main() {
     vec3 corner = vec3(gl_VertexIndex & 1, (gl_VertexIndex >> 1) & 1, (gl_VertexIndex >> 2) & 1)
                   * 2.0 - 1.0;
     // Eye inside (or within the near distance of) the box: mirror it (see ellipsoid_box.vert).
-    bool inside = all(lessThan(abs(eye_local), half_size + vec3(frame.eye_near.w)));
+    vec3 forward_local = Rt * frame.forward.xyz;
+    bool inside = ORTHOGRAPHIC == 1u
+        ? -dot(eye_local, forward_local) - dot(half_size, abs(forward_local))
+              <= frame.eye_near.w * 1.001
+        : all(lessThan(abs(eye_local), half_size + vec3(frame.eye_near.w)));
     if (inside) corner = -corner;
     vec3 local = corner * half_size;
     v_local = local;
     v_eye_local = eye_local;
     v_radii = vec3(in_half_size);
     v_color = in_color.rgb;
-    v_forward_local = Rt * frame.forward.xyz;
+    v_forward_local = forward_local;
     v_inside = inside ? 1u : 0u;
 #ifdef DEBUG_OUTPUTS
     v_to_world = R;

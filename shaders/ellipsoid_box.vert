@@ -55,17 +55,24 @@ void main() {
     // With the eye inside the box (or so close that the near plane cuts its front faces) the
     // front faces are behind the eye. Mirroring every corner through the centre turns the box
     // inside out: the far faces then face the eye and survive back-face culling.
-    bool inside = all(lessThan(abs(eye_local), half_size + vec3(frame.eye_near.w)));
+    // Orthographic: the same wherever the near plane cuts the box.
+    vec3 forward_local = Rt * frame.forward.xyz;
+    bool inside = ORTHOGRAPHIC == 1u
+        ? -dot(eye_local, forward_local) - dot(half_size, abs(forward_local))
+              <= frame.eye_near.w * 1.001
+        : all(lessThan(abs(eye_local), half_size + vec3(frame.eye_near.w)));
     if (inside) corner = -corner;
     vec3 local = corner * half_size;
     v_local = local;
     v_eye_local = eye_local;
     v_radii = radii;
     v_color = in_color.rgb;
-    v_forward_local = Rt * frame.forward.xyz;
+    v_forward_local = forward_local;
     v_inside = inside ? 1u : 0u;
-    v_size_px = max(max(radii.x, radii.y), radii.z) * frame.pixels_per_unit
-                / max(length(eye_local), 1e-30);
+    v_size_px = ORTHOGRAPHIC == 1u
+        ? max(max(radii.x, radii.y), radii.z) * frame.pixels_per_unit
+        : max(max(radii.x, radii.y), radii.z) * frame.pixels_per_unit
+              / max(length(eye_local), 1e-30);
 #ifdef DEBUG_OUTPUTS
     v_to_world = R;
 #endif

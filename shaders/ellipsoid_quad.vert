@@ -17,6 +17,10 @@
 // the rectangle of their box clipped to the near plane (its corners in front and its edges'
 // crossings), which is the whole screen with the eye inside the box. So do superquadrics
 // (QUAD_BOUNDS_BOX), which are not inside the ellipsoid of their radii.
+//
+// Orthographic (ORTHOGRAPHIC): NDC is affine in the point, so the ellipsoid's rectangle is its
+// centre's NDC ± |Mᵀu| (the support of {M s : |s| = 1} along u), and the box's is its centre ±
+// Σ h_i |(Rᵀu)_i|, whatever the near plane cuts (the fragment stage starts the rays there).
 #include "common/config.glsl"
 #include "common/glyph.glsl"
 #include "common/frame.glsl"
@@ -112,7 +116,18 @@ void main() {
     bool near_cut = c_f - extent_f <= near * 1.001;
     bool box_bounds = near_cut;
 #endif
-    if (box_bounds) {
+    if (ORTHOGRAPHIC == 1u) {
+        vec2 mid = vec2(dot(row0, c), dot(row1, c));
+#ifdef QUAD_BOUNDS_BOX
+        vec2 half_ndc = vec2(dot(half_size, abs(Rt * row0)), dot(half_size, abs(Rt * row1)));
+#else
+        vec2 half_ndc = vec2(length(radii * (Rt * row0)), length(radii * (Rt * row1)));
+#endif
+        rect = vec4(mid - half_ndc, mid + half_ndc);
+        vec2 pixel = vec2(length(row0), length(row1)) / max(frame.pixels_per_unit, 1e-30);
+        vec2 pad = (rect.zw - rect.xy) * 1e-3 + 0.1 * pixel;
+        rect += vec4(-pad, pad);
+    } else if (box_bounds) {
         rect = clipped_box_rect(c, R, half_size, row0, row1, f, near);
     } else {
         vec3 m_u = radii * (Rt * row0), m_v = radii * (Rt * row1);
@@ -142,19 +157,26 @@ void main() {
     // meets it, so the interpolated v_local is where each pixel's ray meets that plane, near the
     // glyph. The fragment's ray direction is v_local − v_eye_local: the plane must not be much
     // nearer the eye than the glyph's size, or that difference loses the direction's precision.
-    vec3 ray = f + ndc.x * row0 / dot(row0, row0) + ndc.y * row1 / dot(row1, row1);
+    vec3 across = ndc.x * row0 / dot(row0, row0) + ndc.y * row1 / dot(row1, row1);
     float depth = near_cut ? max(2.0 * near, c_f + reach_f) : c_f;
-    v_local = eye_local + depth * (Rt * ray);
+    // Perspective: the corner's ray from the eye; orthographic: from its point on the eye's
+    // plane, along f.
+    vec3 ray = ORTHOGRAPHIC == 1u ? f : f + across;
+    vec3 origin = ORTHOGRAPHIC == 1u ? eye + across : eye;
+    v_local = ORTHOGRAPHIC == 1u ? eye_local + Rt * (across + depth * f)
+                                 : eye_local + depth * (Rt * ray);
     v_eye_local = eye_local;
     v_radii = radii;
     v_color = in_color.rgb;
     v_forward_local = Rt * f;
     v_inside = near_cut ? 1u : 0u;
-    v_size_px = max(max(radii.x, radii.y), radii.z) * frame.pixels_per_unit
-                / max(length(eye_local), 1e-30);
+    v_size_px = ORTHOGRAPHIC == 1u
+        ? max(max(radii.x, radii.y), radii.z) * frame.pixels_per_unit
+        : max(max(radii.x, radii.y), radii.z) * frame.pixels_per_unit
+              / max(length(eye_local), 1e-30);
 #ifdef DEBUG_OUTPUTS
     v_to_world = R;
 #endif
-    gl_Position = visible ? frame.view_proj * vec4(eye + depth * ray, 1.0)
+    gl_Position = visible ? frame.view_proj * vec4(origin + depth * ray, 1.0)
                           : vec4(2.0, 2.0, 0.5, 1.0);
 }

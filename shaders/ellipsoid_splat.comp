@@ -64,7 +64,7 @@ struct SplatJob {
     uint color;    // RGBA8
     vec3 o;        // the eye in the glyph's unit-sphere frame
     vec3 u0;       // the ray through NDC (x, y) in that frame is u0 + x·ux + y·uy
-    vec3 ux;
+    vec3 ux;       // (orthographic: its direction is u0, its origin o + x·ux + y·uy)
     vec3 uy;
     vec3 inv_radii;
 };
@@ -87,10 +87,12 @@ void splat_thin(GlyphRays rays, Glyph g, uint index, SplatView view, ivec2 first
             vec3 q;
             uint steps;
             vec3 dir = pixel_ray(view, px);
-            float s = thin_glyph_hit(rays, dir, q, steps);
+            vec3 e = ORTHOGRAPHIC == 1u ? rays.e + rays.Rt * (pixel_origin(view, px) - view.eye)
+                                        : rays.e;
+            float s = thin_glyph_hit(rays, e, dir, q, steps);
             if (s < view.near) continue;
-            uint64_t packed = pack_hit(view.near / s, q, rays.to_unit * dir, 1.0 / g.radii,
-                                       dot(dir, dir), g.color, index);
+            uint64_t packed = pack_hit(splat_depth(view, s), q, rays.to_unit * dir,
+                                       1.0 / g.radii, dot(dir, dir), g.color, index);
             atomicMax(vis.px[px.y * width + px.x], packed);
         }
     }
@@ -105,7 +107,7 @@ SplatJob set_up(uint index, SplatView view) {
     Glyph g = load_glyph(push.p.instances, index);
     vec3 eye = view.eye;
     float near = view.near;
-    vec3 f = row3.xyz;
+    vec3 f = view.ray0;
 
     // Depth range of the glyph along the view direction: half extent |Λ Rᵀ f|.
     float z = dot(g.center - eye, f);
@@ -124,7 +126,9 @@ SplatJob set_up(uint index, SplatView view) {
     // Rows of T (row · M); in f32 they are the geometry to f32 precision, but the
     // discriminant is a small difference of large products for thin glyphs seen end-on, so it
     // is formed in f64.
-    dvec4 r1 = dvec4(row0 * M), r2 = dvec4(row1 * M), r4 = dvec4(row3 * M);
+    // (Orthographic: row 3 is (0, 0, 0, 1); the formula holds for any projective matrix.)
+    vec4 row_w = ORTHOGRAPHIC == 1u ? vec4(0.0, 0.0, 0.0, 1.0) : row3;
+    dvec4 r1 = dvec4(row0 * M), r2 = dvec4(row1 * M), r4 = dvec4(row_w * M);
     const dvec4 Dm = dvec4(1.0, 1.0, 1.0, -1.0);
     double a = dot(r4 * Dm, r4);
     double bx = dot(r1 * Dm, r4), cx = dot(r1 * Dm, r1);
@@ -208,11 +212,13 @@ void splat_rectangle(SplatJob job, SplatView view) {
     for (uint i = lane; i < job.area; i += lanes) {
         uvec2 px = first + rect_pixel(i, job.width, inv_w);
         vec2 ndc = (vec2(px) + 0.5) / half_size - 1.0;
-        vec3 d = job.u0 + ndc.x * job.ux + ndc.y * job.uy;
-        float s = unit_sphere_hit(job.o, d);
+        vec3 o = ORTHOGRAPHIC == 1u ? job.o + ndc.x * job.ux + ndc.y * job.uy : job.o;
+        vec3 d = ORTHOGRAPHIC == 1u ? job.u0 : job.u0 + ndc.x * job.ux + ndc.y * job.uy;
+        float s = unit_sphere_hit(o, d);
         if (s < view.near) continue;
-        vec3 dir = view.ray0 + ndc.x * view.ray_dx + ndc.y * view.ray_dy;
-        uint64_t packed = pack_hit(view.near / s, job.o + s * d, d, job.inv_radii,
+        vec3 dir = ORTHOGRAPHIC == 1u ? view.ray0
+                                      : view.ray0 + ndc.x * view.ray_dx + ndc.y * view.ray_dy;
+        uint64_t packed = pack_hit(splat_depth(view, s), o + s * d, d, job.inv_radii,
                                    dot(dir, dir), color, job.index);
         atomicMax(vis.px[px.y * width + px.x], packed);
     }

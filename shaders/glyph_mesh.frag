@@ -14,7 +14,8 @@ layout(location = 1) out vec4 out_debug;  // see debug_output() (no marching: 0 
 #endif
 
 void main() {
-    vec3 v = normalize(frame.eye_near.xyz - v_position);
+    // Towards the eye; orthographic: against the view direction everywhere.
+    vec3 v = ORTHOGRAPHIC == 1u ? -frame.forward : normalize(frame.eye_near.xyz - v_position);
     out_color = vec4(shade(v_color, normalize(v_normal), v), 1.0);
 #ifdef DEBUG_OUTPUTS
     out_debug = debug_output(normalize(v_normal), 0.0, v_size);

@@ -85,14 +85,21 @@ void main() {
     } else if (z - extent_f <= near * 1.001) {
         vis = true;                  // reaches the near plane: no bounded rectangle
     } else {
-        // The exact rectangle of ellipsoid_quad.vert (sums of squares, no cancellation).
+        // The exact rectangle of ellipsoid_quad.vert (sums of squares, no cancellation);
+        // orthographic: the centre ± the shape's support along each row.
         float c_u = dot(row0, c), c_v = dot(row1, c);
-        float A = (z - extent_f) * (z + extent_f);
-        vec3 wu = z * m_u - c_u * m_f, wv = z * m_v - c_v * m_f;
-        vec3 xu = cross(m_u, m_f), xv = cross(m_v, m_f);
-        float hu = sqrt(dot(xu, xu) + dot(wu, wu)), hv = sqrt(dot(xv, xv) + dot(wv, wv));
-        float Bu = c_u * z - dot(m_u, m_f), Bv = c_v * z - dot(m_v, m_f);
-        vec4 rect = vec4(Bu - hu, Bv - hv, Bu + hu, Bv + hv) / A;
+        vec4 rect;
+        if (ORTHOGRAPHIC == 1u) {
+            vec2 h = vec2(length(m_u), length(m_v));
+            rect = vec4(c_u - h.x, c_v - h.y, c_u + h.x, c_v + h.y);
+        } else {
+            float A = (z - extent_f) * (z + extent_f);
+            vec3 wu = z * m_u - c_u * m_f, wv = z * m_v - c_v * m_f;
+            vec3 xu = cross(m_u, m_f), xv = cross(m_v, m_f);
+            float hu = sqrt(dot(xu, xu) + dot(wu, wu)), hv = sqrt(dot(xv, xv) + dot(wv, wv));
+            float Bu = c_u * z - dot(m_u, m_f), Bv = c_v * z - dot(m_v, m_f);
+            rect = vec4(Bu - hu, Bv - hv, Bu + hu, Bv + hv) / A;
+        }
         vec2 size = vec2(size_count.xy);
         // Pixels whose centres may lie inside (and one of slack each side for rounding).
         vec2 lo = floor((rect.xy + 1.0) * 0.5 * size - 0.5) - 1.0;
@@ -116,8 +123,17 @@ void main() {
                     farthest = min(farthest, pyr.v[level.x + y * level.y + x]);
                 }
             }
-            // Reversed-Z depth of the shape's nearest point (a little nearer, for rounding).
-            float nearest = near / ((z - extent_f) * (1.0 - 1e-5));
+            // Reversed-Z depth of the shape's nearest point (a little nearer, for rounding;
+            // orthographic: the affine depth of the matrix's row 2, as frame.glsl's ortho_depth).
+            float nearest;
+            if (ORTHOGRAPHIC == 1u) {
+                vec4 row2 = vec4(vp[0][2], vp[1][2], vp[2][2], vp[3][2]);
+                float z_near = z - extent_f;
+                nearest = dot(row2.xyz, f) * z_near + dot(row2.xyz, eye_near.xyz) + row2.w
+                          + 1e-5 * length(row2.xyz) * max(abs(z), extent_f);
+            } else {
+                nearest = near / ((z - extent_f) * (1.0 - 1e-5));
+            }
             vis = nearest >= farthest;
         }
     }

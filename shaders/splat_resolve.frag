@@ -40,14 +40,15 @@ void main() {
     Glyph g = load_glyph(frame.instances, index);
     GlyphRays rays = glyph_rays(g, view.eye);
     vec3 dir = pixel_ray(view, pixel);
+    vec3 from_eye = pixel_origin(view, pixel) - view.eye;
     vec3 q;
     uint steps;
-    float s = glyph_hit(rays, dir, q, steps);
+    float s = glyph_hit(rays, from_eye, dir, q, steps);
     if (s < 0.0) {
         // The same test found a hit in the splat pass; should rounding differ here, take the
         // point at the kept depth (on the surface to within the march's epsilon).
-        s = view.near / depth;
-        q = rays.o + s * (rays.to_unit * dir);
+        s = splat_view_depth(view, depth);
+        q = rays.o + rays.to_unit * from_eye + s * (rays.to_unit * dir);
     }
     vec3 inv_r = 1.0 / g.radii;
     vec3 n = q * inv_r;  // glyph-frame normal ∝ Λ⁻² p = Λ⁻¹ q

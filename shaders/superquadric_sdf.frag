@@ -16,7 +16,7 @@
 #include "common/shading.glsl"
 #include "common/box_ray.glsl"
 
-layout(constant_id = 0) const uint MAX_STEPS = 128u;
+layout(constant_id = 0) const uint MAX_STEPS = 512u;
 layout(constant_id = 1) const float HIT_EPS = 1e-4;
 layout(constant_id = 2) const float GAMMA = 3.0;
 

@@ -98,6 +98,18 @@ fn check(
     cones: &[ConeSpec],
     ellipsoids_json: &[String],
 ) -> f64 {
+    check_projected(name, eye, target, cones, ellipsoids_json, false)
+}
+
+/// `check`, with the orthographic camera when `orthographic` holds.
+fn check_projected(
+    name: &str,
+    eye: DVec3,
+    target: DVec3,
+    cones: &[ConeSpec],
+    ellipsoids_json: &[String],
+    orthographic: bool,
+) -> f64 {
     let mut glyphs: Vec<String> = cones
         .iter()
         .map(|c| {
@@ -114,13 +126,18 @@ fn check(
         .collect();
     glyphs.extend(ellipsoids_json.iter().cloned());
     let json = format!(
-        r#"{{"camera": {{"eye": [{}, {}, {}], "target": [{}, {}, {}]}}, "glyphs": [{}]}}"#,
+        r#"{{"camera": {{"eye": [{}, {}, {}], "target": [{}, {}, {}], "projection": "{}"}}, "glyphs": [{}]}}"#,
         eye.x,
         eye.y,
         eye.z,
         target.x,
         target.y,
         target.z,
+        if orthographic {
+            "orthographic"
+        } else {
+            "perspective"
+        },
         glyphs.join(", ")
     );
     let scene = Scene::from_json(&json).unwrap();
@@ -135,28 +152,23 @@ fn check(
         .built_pipelines()
         .iter()
         .any(|p| p.starts_with("cones")));
-    let pin = PinholeCamera {
-        eye: camera.eye,
-        target: camera.target,
-        up: camera.up,
-        fov_y_deg: camera.fov_y_deg,
-    };
+    let pin = PinholeCamera::of(&camera);
     let f = pin.forward();
     let mut want = Vec::new();
     let mut depth_wrong = 0;
     let mut checked = 0;
     for j in 0..H {
         for i in 0..W {
-            let d = pin.ray(i, j, W, H);
-            let t_min = img.near / d.dot(f);
+            let (o, d) = pin.ray_from(i, j, W, H);
+            let t_min = img.near() / d.dot(f);
             let cone_t = cones
                 .iter()
-                .filter_map(|c| cone_hit(c.center, c.axes, c.theta, c.s, pin.eye, d, t_min))
+                .filter_map(|c| cone_hit(c.center, c.axes, c.theta, c.s, o, d, t_min))
                 .fold(f64::INFINITY, f64::min);
             let ell_t = scene
                 .ellipsoid_vec()
                 .iter()
-                .filter_map(|e| intersect(e, pin.eye, d, t_min))
+                .filter_map(|e| intersect(e, o, d, t_min))
                 .fold(f64::INFINITY, f64::min);
             let t = cone_t.min(ell_t);
             want.push(t.is_finite());
@@ -226,6 +238,53 @@ fn cone_seen_along_its_axis() {
             &[],
         );
     }
+}
+
+/// The orthographic camera: cones from narrow to wide, seen along their axis and cutting an
+/// ellipsoid, against the exact ray caster's parallel rays.
+#[test]
+fn orthographic_cones() {
+    let axes = frame_along(DVec3::new(0.3, 1.0, 0.2));
+    for theta in [15.0, 45.0, 89.9] {
+        let spec = ConeSpec {
+            center: DVec3::ZERO,
+            axes,
+            theta,
+            s: 2.0,
+        };
+        let eye = DVec3::new(1.0, 1.5, 9.0);
+        check_projected(
+            &format!("ortho_theta_{theta}"),
+            eye,
+            DVec3::ZERO,
+            &[spec],
+            &[],
+            true,
+        );
+    }
+    let along = ConeSpec {
+        center: DVec3::ZERO,
+        axes: frame_along(DVec3::Z),
+        theta: 30.0,
+        s: 1.5,
+    };
+    let eye = DVec3::new(0.0, 0.0, 8.0);
+    check_projected("ortho_along_axis", eye, DVec3::ZERO, &[along], &[], true);
+    let ellipsoid = r#"{"type": "ellipsoid", "center": [0.3, 0, 0], "axes": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "radii": [1.8, 0.6, 0.4], "color": [0.2, 0.4, 1.0]}"#;
+    let spec = ConeSpec {
+        center: DVec3::ZERO,
+        axes,
+        theta: 20.0,
+        s: 2.0,
+    };
+    check_projected(
+        "ortho_with_ellipsoid",
+        DVec3::new(2.0, 3.0, 8.0),
+        DVec3::ZERO,
+        &[spec],
+        &[ellipsoid.to_string()],
+        true,
+    );
 }
 
 #[test]

@@ -8,6 +8,7 @@ mod common;
 use common::*;
 use glam::DVec3;
 use glyphmarch::render::{Culling, RenderedImage};
+use glyphmarch::scene::Projection;
 use glyphmarch::{Camera, Method, Renderer, Scene};
 
 fn dense_grid() -> Scene {
@@ -30,6 +31,16 @@ fn differing(a: &RenderedImage, b: &RenderedImage) -> usize {
 
 #[test]
 fn occlusion_culled_images_equal_unculled_ones() {
+    culled_images_equal_unculled_ones(Projection::Perspective);
+}
+
+/// The same with the orthographic camera (its own rectangle and affine depth in the test).
+#[test]
+fn orthographic_occlusion_culled_images_equal_unculled_ones() {
+    culled_images_equal_unculled_ones(Projection::Orthographic);
+}
+
+fn culled_images_equal_unculled_ones(projection: Projection) {
     let ctx = context();
     let scene = dense_grid();
     let (c, r) = scene.bounding_sphere();
@@ -61,10 +72,13 @@ fn occlusion_culled_images_equal_unculled_ones() {
         ),
     ];
     let size = (160, 160);
+    let cameras = cameras.map(|(name, c)| (name, c.with_projection(projection)));
     let mut plain = Renderer::new(&ctx, &scene, size).unwrap();
     plain.set_culling(Culling::None).unwrap();
+    plain.set_projection(projection);
     let mut culled = Renderer::new(&ctx, &scene, size).unwrap();
     culled.set_culling(Culling::Occlusion).unwrap();
+    culled.set_projection(projection);
     let n = culled.glyph_count();
     let mut culled_somewhere = false;
     for name in [

@@ -468,12 +468,7 @@ fn rendered_slice_is_not_blank_and_follows_direction_colour() {
     // At each glyph's centre pixel the shaded colour is a·base + b (diffuse and ambient scale
     // the base colour, the headlight's specular adds grey): fit a, b per pixel and require the
     // three channels to agree, i.e. the hue is |e1|·FA's.
-    let pin = PinholeCamera {
-        eye: cam.eye,
-        target: cam.target,
-        up: cam.up,
-        fov_y_deg: cam.fov_y_deg,
-    };
+    let pin = PinholeCamera::of(&cam);
     let (mut checked, mut good, mut dominant_ok, mut dominant_n) = (0, 0, 0, 0);
     let mut uncovered = 0;
     let mut worst: f64 = 0.0;
@@ -862,12 +857,7 @@ fn affine_rotation_and_flip_turn_the_glyphs() {
                 file.trim_end_matches(".nii.gz")
             ),
         );
-        let pin = PinholeCamera {
-            eye: cam.eye,
-            target: cam.target,
-            up: cam.up,
-            fov_y_deg: cam.fov_y_deg,
-        };
+        let pin = PinholeCamera::of(&cam);
         let proj: Vec<(f64, f64)> = centres
             .iter()
             .map(|c| {

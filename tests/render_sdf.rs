@@ -28,6 +28,17 @@ fn scene_json(eye: [f64; 3], target: [f64; 3], glyphs: &[String]) -> String {
     )
 }
 
+/// The same scene seen by the orthographic camera (README, "Camera").
+fn orthographic(json: &str) -> String {
+    let with = json.replacen(
+        r#""camera": {"#,
+        r#""camera": {"projection": "orthographic", "#,
+        1,
+    );
+    assert_ne!(with, json, "the scene has a camera");
+    with
+}
+
 const I3: [DVec3; 3] = [DVec3::X, DVec3::Y, DVec3::Z];
 
 struct Report {
@@ -98,13 +109,8 @@ fn check_method(name: &str, json: &str, method: Method) -> Report {
     let camera = scene.camera_or_default();
     let img = renderer.render(method, &camera).expect("render");
     let path = save_for_inspection(&img, &format!("render_{name}"));
-    let pin = PinholeCamera {
-        eye: camera.eye,
-        target: camera.target,
-        up: camera.up,
-        fov_y_deg: camera.fov_y_deg,
-    };
-    let exact = raycast(&pin, &scene.ellipsoid_vec(), W, H, img.near);
+    let pin = PinholeCamera::of(&camera);
+    let exact = raycast(&pin, &scene.ellipsoid_vec(), W, H, img.near());
     let want: Vec<bool> = exact.iter().map(|h| h.is_some()).collect();
     let got = coverage(&img, scene.background);
     let diff = compare_masks(&got, &want, W, H);
@@ -296,6 +302,133 @@ fn camera_inside_a_glyph_box() {
         &scene_json([0.75, 0.75, 0.0], [0.0, 0.0, -4.0], &g),
     );
     assert!(r.iou >= 0.99);
+}
+
+/// Every method with the orthographic camera against the exact ray caster's parallel rays:
+/// thin glyphs, oblique axes, glyphs that cut each other.
+#[test]
+fn orthographic_camera_thin_oblique_and_intersecting_glyphs() {
+    let g = [
+        ellipsoid(
+            [-2.5, 1.5, 0.0],
+            frame_along(DVec3::new(1.0, 0.4, 0.3)),
+            [2.0, 0.05, 0.05],
+            [1.0, 1.0, 1.0],
+        ),
+        ellipsoid(
+            [2.5, 2.0, -1.0],
+            frame_along(DVec3::new(0.3, 0.2, 1.0)),
+            [0.05, 1.8, 1.8],
+            [0.9, 0.9, 0.2],
+        ),
+        ellipsoid(
+            [0.0, -1.5, 0.0],
+            frame_along(DVec3::new(1.0, 0.2, 0.0)),
+            [2.5, 0.9, 0.9],
+            [1.0, 0.1, 0.1],
+        ),
+        ellipsoid(
+            [0.4, -1.5, 0.3],
+            frame_along(DVec3::new(0.1, 1.0, 0.5)),
+            [2.2, 0.8, 1.0],
+            [0.1, 0.2, 1.0],
+        ),
+    ];
+    let r = check(
+        "ortho_mixed",
+        &orthographic(&scene_json([2.0, 3.0, 11.0], [0.5, 0.5, 0.0], &g)),
+    );
+    assert!(r.iou >= 0.99);
+}
+
+/// Orthographic rays start on the eye's plane: a glyph that plane cuts shows its inside
+/// from the near plane on, and one that lies wholly behind it does not show.
+#[test]
+fn orthographic_camera_plane_cuts_a_glyph() {
+    let g = [
+        ellipsoid([0.0, -1.3, 2.0], I3, [1.0, 1.0, 4.0], [0.9, 0.5, 0.1]),
+        ellipsoid([0.5, 1.0, -4.0], I3, [1.0, 0.6, 0.8], [0.2, 0.5, 0.9]),
+        ellipsoid([-1.5, 1.5, 4.0], I3, [0.7, 0.7, 0.7], [0.2, 0.9, 0.2]),
+    ];
+    check(
+        "ortho_cut_by_eye_plane",
+        &orthographic(&scene_json([0.0, 0.0, 2.0], [0.0, 0.0, -10.0], &g)),
+    );
+}
+
+/// What makes the camera orthographic, measured on the image: equal spheres at different
+/// depths are equally wide (and perspective makes the near one wider), and the orthographic
+/// view is 2·|target − eye|·tan(fov/2) high.
+#[test]
+fn orthographic_sizes_do_not_depend_on_depth() {
+    let g = [
+        ellipsoid([-2.0, 0.0, 6.0], I3, [1.0, 1.0, 1.0], [0.9, 0.9, 0.9]),
+        ellipsoid([2.0, 0.0, -6.0], I3, [1.0, 1.0, 1.0], [0.9, 0.9, 0.9]),
+    ];
+    let json = scene_json([0.0, 0.0, 12.0], [0.0; 3], &g);
+    let ctx = context();
+    // Widest run of covered pixels on the centre row, left and right half.
+    let widths = |json: &str| {
+        let scene = Scene::from_json(json).unwrap();
+        let mut renderer = Renderer::new(&ctx, &scene, (W, H)).unwrap();
+        let img = renderer
+            .render(Method::EXACT, &scene.camera_or_default())
+            .unwrap();
+        let cov = coverage(&img, scene.background);
+        let row = |lo: u32, hi: u32| {
+            (lo..hi)
+                .filter(|&i| cov[((H / 2) * W + i) as usize])
+                .count() as f64
+        };
+        (row(0, W / 2), row(W / 2, W))
+    };
+    let (near_p, far_p) = widths(&json);
+    let (near_o, far_o) = widths(&orthographic(&json));
+    eprintln!("perspective widths {near_p} / {far_p}, orthographic {near_o} / {far_o}");
+    assert!(near_p > 1.5 * far_p, "perspective: {near_p} vs {far_p}");
+    assert!(
+        (near_o - far_o).abs() <= 1.0,
+        "orthographic: {near_o} vs {far_o}"
+    );
+    // Diameter 2 in a view 2·12·tan 20° = 8.735 high, 256 pixels: 58.6 pixels.
+    let want = 2.0 / (2.0 * 12.0 * 20f64.to_radians().tan()) * H as f64;
+    assert!((near_o - want).abs() <= 1.5, "{near_o} px, want {want:.1}");
+    assert_clean(&ctx);
+}
+
+/// The device's orientation letters (render::label_overlay, what the viewer and `render
+/// --labels` draw) are the CPU's (render::labels) pixel for pixel, over glyphs and background,
+/// at the sizes where the letters' cells are 1, 3 and 6 pixels.
+#[test]
+fn device_orientation_letters_equal_the_cpu_ones() {
+    let g = [
+        ellipsoid([0.0, 0.0, 0.0], I3, [4.0, 3.0, 1.0], [0.2, 0.6, 1.0]),
+        ellipsoid([-3.0, 2.0, -1.0], I3, [1.0, 1.0, 1.0], [0.9, 0.9, 0.9]),
+    ];
+    let json = scene_json([2.0, 3.0, 11.0], [0.0; 3], &g);
+    let scene = Scene::from_json(&json).unwrap();
+    let camera = scene.camera_or_default();
+    let ctx = context();
+    for size in [(150, 120), (400, 500), (1000, 960)] {
+        let mut renderer = Renderer::new(&ctx, &scene, size).unwrap();
+        let mut want = renderer.render(Method::EXACT, &camera).unwrap();
+        glyphmarch::render::labels::draw_orientation_labels(&mut want, &camera);
+        renderer.set_orientation_labels(true).unwrap();
+        let got = renderer.render(Method::EXACT, &camera).unwrap();
+        save_for_inspection(&got, &format!("labels_{}x{}", size.0, size.1));
+        let differ = (0..want.rgba.len() / 4)
+            .filter(|&k| got.rgba[4 * k..4 * k + 3] != want.rgba[4 * k..4 * k + 3])
+            .count();
+        let ink = (0..got.rgba.len() / 4)
+            .filter(|&k| got.rgba[4 * k..4 * k + 3] == [235, 235, 235])
+            .count();
+        assert!(ink > 4 * 10, "{size:?}: {ink} ink pixels");
+        assert_eq!(
+            differ, 0,
+            "{size:?}: {differ} pixels differ from the CPU letters"
+        );
+    }
+    assert_clean(&ctx);
 }
 
 #[test]

@@ -14,7 +14,7 @@ use glyphmarch::accuracy::exact::ExactHit;
 use glyphmarch::accuracy::{compare, Reference, Truth};
 use glyphmarch::render::Attachments;
 use glyphmarch::render::SplatMarch;
-use glyphmarch::scene::Cone;
+use glyphmarch::scene::{Cone, Projection};
 use glyphmarch::{Camera, Ellipsoid, Method, Renderer, Scene, SdfSettings};
 
 const SIZE: (u32, u32) = (128, 128);
@@ -485,10 +485,10 @@ fn pixel_straddles(camera: &Camera, glyphs: &[Ellipsoid], i: u32, j: u32) -> boo
     for sj in 0..4 {
         for si in 0..4 {
             let (di, dj) = ((si as f64 - 1.5) / 4.0, (sj as f64 - 1.5) / 4.0);
-            let d = camera.ray(i as f64 + di, j as f64 + dj, SIZE.0, SIZE.1);
+            let (o, d) = camera.pixel_ray(i as f64 + di, j as f64 + dj, SIZE.0, SIZE.1);
             let hit = glyphs
                 .iter()
-                .any(|e| common::intersect(e, camera.eye, d, 0.0).is_some());
+                .any(|e| common::intersect(e, o, d, 0.0).is_some());
             seen[hit as usize] = true;
         }
     }
@@ -500,6 +500,47 @@ fn stability_at_the_extremes() {
     let mut cases = cases();
     cases.extend(roi_cases());
     assert!(cases.len() >= 30, "{} cases", cases.len());
+    check_cases(&cases);
+}
+
+/// The extremes again with the orthographic camera (every case but the field-of-view ones,
+/// which mean nothing there): needles and disks edge- and end-on, tiny and huge glyphs, the
+/// eye's plane through a glyph, a λ ratio of 1e7, sub-pixel and coincident glyphs.
+#[test]
+fn orthographic_stability_at_the_extremes() {
+    let cases: Vec<Case> = cases()
+        .into_iter()
+        .filter(|c| !c.name.starts_with("fov_"))
+        .map(|c| {
+            let camera = c.camera.with_projection(Projection::Orthographic);
+            // Where the eye's plane cuts a glyph its inside shows, which polygon glyphs (back
+            // faces culled) cannot draw: the bound of the eye-inside cases, as in perspective.
+            let (f, _, _) = camera.basis();
+            let cut = c.glyphs.iter().any(|e| {
+                let z = (e.center - camera.eye).dot(f);
+                let reach = (0..3)
+                    .map(|k| e.radii[k] * e.axes[k].dot(f).abs())
+                    .sum::<f64>();
+                z - reach < 0.0
+            });
+            let tol = if cut {
+                Tol {
+                    poly_iou: 0.0,
+                    ..c.tol
+                }
+            } else {
+                c.tol
+            };
+            Case { camera, tol, ..c }
+        })
+        .collect();
+    assert!(cases.len() >= 15, "{} cases", cases.len());
+    check_cases(&cases);
+}
+
+/// Renders every case with every method against the exact CPU reference and fails listing
+/// each case and method whose image is off.
+fn check_cases(cases: &[Case]) {
     let ctx = context();
     let methods = [
         ("sdf", Method::Sdf(SdfSettings::default())),
@@ -511,7 +552,7 @@ fn stability_at_the_extremes() {
         ("splat:sdf", "splat:march=sdf".parse().unwrap()),
     ];
     let mut failures = Vec::new();
-    for case in &cases {
+    for case in cases {
         let mut scene = Scene::from_json(r#"{"glyphs": []}"#).unwrap();
         scene.camera = Some(case.camera);
         scene.listed = case.glyphs.clone();
@@ -555,7 +596,8 @@ fn stability_at_the_extremes() {
             if exact_px >= 200 && row.iou < min_iou && min_iou > 0.0 {
                 bad.push("IoU below tolerance");
             }
-            if exact_px < 200 && row.missing_px + row.extra_px > 2 + exact_px / 10 {
+            if exact_px < 200 && min_iou > 0.0 && row.missing_px + row.extra_px > 2 + exact_px / 10
+            {
                 bad.push("too many mismatched pixels for a small glyph");
             }
             // Polygons legitimately miss pixels inside the true silhouette (facets cut the

@@ -101,6 +101,16 @@ fn glyph(center: [f64; 3], axes: [[f64; 3]; 3], radii: [f64; 3]) -> String {
 
 #[test]
 fn superquadrics_match_the_cpu_reference() {
+    superquadrics_against_the_cpu("perspective");
+}
+
+/// The orthographic camera: the quad proxy's bounds are then the box's parallel projection.
+#[test]
+fn orthographic_superquadrics_match_the_cpu_reference() {
+    superquadrics_against_the_cpu("orthographic");
+}
+
+fn superquadrics_against_the_cpu(projection: &str) {
     let i3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     let c = 0.6f64.sqrt();
     let s = 0.4f64.sqrt();
@@ -129,7 +139,7 @@ fn superquadrics_match_the_cpu_reference() {
         ),
     ];
     let json = format!(
-        r#"{{"camera": {{"eye": [1, 2, 14], "target": [0, 0, 0]}}, "glyphs": [{}]}}"#,
+        r#"{{"camera": {{"eye": [1, 2, 14], "target": [0, 0, 0], "projection": "{projection}"}}, "glyphs": [{}]}}"#,
         glyphs.join(", ")
     );
     let scene = Scene::from_json(&json).unwrap();
@@ -143,22 +153,17 @@ fn superquadrics_match_the_cpu_reference() {
     ] {
         let method: Method = name.parse().unwrap();
         let img = renderer.render(method, &camera).unwrap();
-        save_for_inspection(&img, file);
-        let pin = PinholeCamera {
-            eye: camera.eye,
-            target: camera.target,
-            up: camera.up,
-            fov_y_deg: camera.fov_y_deg,
-        };
+        save_for_inspection(&img, &format!("{file}_{projection}"));
+        let pin = PinholeCamera::of(&camera);
         let mut want = Vec::new();
         let mut depth_bad = 0;
         for j in 0..H {
             for i in 0..W {
-                let d = pin.ray(i, j, W, H);
+                let (o, d) = pin.ray_from(i, j, W, H);
                 let t = scene
                     .ellipsoid_vec()
                     .iter()
-                    .filter_map(|e| hit(e, pin.eye, d))
+                    .filter_map(|e| hit(e, o, d))
                     .fold(f64::INFINITY, f64::min);
                 want.push(t.is_finite());
                 if let (true, Some(gpu)) = (t.is_finite(), img.view_depth(i, j)) {

@@ -497,6 +497,101 @@ fn keys_switch_methods_and_build_each_pipeline_once() {
     assert!(yellow(&shown) > 100, "cones missing when shown");
 }
 
+/// Keys `o` and `l`: the window switches to the orthographic camera and draws the orientation
+/// letters, and its screenshot is then the headless `render --projection orthographic
+/// --labels` (the letters' pixels exactly, the glyphs' coverage to IoU 0.99); `--labels` and
+/// `--projection` on `view` start that way.
+#[test]
+fn keys_switch_projection_and_letters() {
+    let x = Xvfb::start();
+    let dir = output_dir("viewer/projection");
+    let scene = grid_scene(&dir);
+    for old in std::fs::read_dir(&dir).unwrap().flatten() {
+        if old
+            .file_name()
+            .to_string_lossy()
+            .starts_with("glyphmarch-view-")
+        {
+            std::fs::remove_file(old.path()).unwrap();
+        }
+    }
+    let mut cmd = x.command();
+    cmd.current_dir(&dir)
+        .arg("view")
+        .arg(&scene)
+        .args([
+            "--method",
+            "sdf",
+            "--size",
+            "320x240",
+            "--script-keys",
+            "o,l,s,o,s",
+        ])
+        .arg("--validation");
+    let stderr = assert_clean_run(&run(cmd));
+    assert!(stderr.contains("projection: orthographic"), "{stderr}");
+    assert!(stderr.contains("orientation letters: on"), "{stderr}");
+    assert!(stderr.contains("projection: perspective"), "{stderr}");
+    let ortho_shot = read_png(&dir.join("glyphmarch-view-000.png"));
+    let persp_shot = read_png(&dir.join("glyphmarch-view-001.png"));
+    let render = |args: &[&str], out: &str| {
+        let out = dir.join(out);
+        let mut cmd = bin();
+        cmd.arg("render")
+            .arg(&scene)
+            .args([
+                "--method",
+                "sdf",
+                "--size",
+                "320x240",
+                "--labels",
+                "--validation",
+            ])
+            .args(args)
+            .arg("--out")
+            .arg(&out);
+        assert_clean_run(&run(cmd));
+        read_png(&out)
+    };
+    let ortho = render(&["--projection", "orthographic"], "render_ortho_labels.png");
+    let persp = render(&[], "render_persp_labels.png");
+    let ink = |img: &Png| -> Vec<usize> {
+        (0..img.rgba.len() / 4)
+            .filter(|&k| img.rgba[4 * k..4 * k + 3] == [235, 235, 235])
+            .collect()
+    };
+    for (name, shot, want) in [
+        ("ortho", &ortho_shot, &ortho),
+        ("persp", &persp_shot, &persp),
+    ] {
+        assert!(!ink(want).is_empty(), "{name}: no letters rendered");
+        assert_eq!(ink(shot), ink(want), "{name}: the window's letters differ");
+        let iou = coverage_iou(shot, want);
+        assert!(iou >= 0.99, "{name}: IoU {iou}");
+    }
+    // The two projections differ visibly (the test would pass vacuously otherwise).
+    assert!(coverage_iou(&ortho, &persp) < 0.98);
+    // Started that way from the command line.
+    let shot = dir.join("start_ortho.png");
+    let mut cmd = x.command();
+    cmd.arg("view")
+        .arg(&scene)
+        .args([
+            "--method", "sdf", "--size", "320x240", "--frames", "4", "--labels",
+        ])
+        .args([
+            "--projection",
+            "orthographic",
+            "--validation",
+            "--screenshot",
+        ])
+        .arg(&shot);
+    assert_clean_run(&run(cmd));
+    let started = read_png(&shot);
+    assert_eq!(ink(&started), ink(&ortho));
+    assert!(coverage_iou(&started, &ortho) >= 0.99);
+}
+
 #[test]
 fn present_modes_and_title_readout() {
     let x = Xvfb::start();

@@ -76,6 +76,8 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
         }
         // The slice underlay (render/underlay.rs).
         add(&["underlay.vert", "underlay.frag"], with(&[]));
+        // Orientation letters (render/label_overlay.rs).
+        add(&["label.vert", "label.frag"], with(&[]));
     }
     // Occlusion culling (render/occlusion.rs).
     out.push(("occlusion_cull.comp", Vec::new()));

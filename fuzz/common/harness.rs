@@ -419,7 +419,14 @@ fn exercise_scene(scene: &Scene) {
     let camera = scene.camera_or_default();
     let size = scene.size.unwrap_or(DEFAULT_SIZE);
     let near = ((camera.eye - origin).length() + radius) * 1e-5;
-    let _ = FrameConstants::new(&camera, origin, near, size, scene.background);
+    let far = (camera.view_depth(origin) + radius).max(near) * (1.0 + 1e-3) + near;
+    let _ = FrameConstants::new(
+        &camera,
+        origin,
+        camera.depth_map(near, far),
+        size,
+        scene.background,
+    );
     let frustum = Frustum::new(&camera, size.0 as f64 / size.1 as f64, near);
     // As the renderer fills its instance buffer: every glyph of the stream placed by the
     // brick sorter and packed into `records[slot]` (the renderer indexes the mapped buffer the

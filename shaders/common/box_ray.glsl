@@ -16,14 +16,34 @@ layout(location = 1) out vec4 out_debug;         // see debug_output()
 #include "common/config.glsl"
 
 struct BoxRay {
+    vec3 origin;    // where the ray starts: the eye, or (orthographic) its point on the eye's plane
     vec3 dir;       // unit direction, glyph frame
     vec3 start;     // where marching starts, glyph frame
-    float t_start;  // distance from the eye to `start`
+    float t_start;  // distance from the origin to `start`
     float cos_view; // cos of the angle between the ray and the view direction
 #ifdef QUAD_PROXY
-    float t_exit;   // distance from the eye to where the ray leaves the box
+    float t_exit;   // distance from the origin to where the ray leaves the box
 #endif
 };
+
+// The fragment's ray through v_local: from the eye (perspective) or along the view direction
+// from the eye's plane (orthographic, where cos_view is 1 and distances are view depths).
+// Returns the distance from the origin to v_local.
+float fragment_ray(inout BoxRay r) {
+    vec3 to_frag = v_local - v_eye_local;
+    if (ORTHOGRAPHIC == 1u) {
+        r.dir = v_forward_local;
+        float t_frag = dot(to_frag, r.dir);
+        r.origin = v_local - t_frag * r.dir;
+        r.cos_view = 1.0;
+        return t_frag;
+    }
+    float t_frag = length(to_frag);
+    r.origin = v_eye_local;
+    r.dir = to_frag / t_frag;
+    r.cos_view = dot(r.dir, v_forward_local);
+    return t_frag;
+}
 
 #ifdef QUAD_PROXY
 // With the screen-space quad (ellipsoid_quad.vert) the fragment is a point on the quad's plane,
@@ -33,15 +53,12 @@ struct BoxRay {
 // near plane cuts the box (v_inside then says so).
 BoxRay box_ray() {
     BoxRay r;
-    vec3 to_frag = v_local - v_eye_local;
-    float t_frag = length(to_frag);
-    r.dir = to_frag / t_frag;
-    r.cos_view = dot(r.dir, v_forward_local);
+    float t_frag = fragment_ray(r);
     vec3 half_size = v_radii * BOX_MARGIN;
     vec3 inv = 1.0 / mix(r.dir, vec3(1e-30), equal(r.dir, vec3(0.0)));
     // Where the near plane cuts the glyph the eye is near it: measure from the eye, as the
     // mirrored box does; otherwise from the quad's plane point, near the glyph.
-    vec3 from = v_inside == 1u ? v_eye_local : v_local;
+    vec3 from = v_inside == 1u ? r.origin : v_local;
     float t_from = v_inside == 1u ? 0.0 : t_frag;
     vec3 ta = (-half_size - from) * inv;
     vec3 tb = (half_size - from) * inv;
@@ -64,10 +81,7 @@ float box_exit(BoxRay r) {
 #else
 BoxRay box_ray() {
     BoxRay r;
-    vec3 to_frag = v_local - v_eye_local;
-    float t_frag = length(to_frag);
-    r.dir = to_frag / t_frag;
-    r.cos_view = dot(r.dir, v_forward_local);
+    float t_frag = fragment_ray(r);
     if (v_inside == 0u) {
         // The fragment lies on the front face where the ray enters: start there, a point given
         // relative to the glyph (precise however far the eye is).
@@ -77,12 +91,12 @@ BoxRay box_ray() {
         // Mirrored box: start where the ray enters the box (slab test), or at the near plane.
         vec3 half_size = v_radii * BOX_MARGIN;
         vec3 safe_dir = mix(r.dir, vec3(1e-30), equal(r.dir, vec3(0.0)));
-        vec3 ta = (-half_size - v_eye_local) / safe_dir;
-        vec3 tb = (half_size - v_eye_local) / safe_dir;
+        vec3 ta = (-half_size - r.origin) / safe_dir;
+        vec3 tb = (half_size - r.origin) / safe_dir;
         vec3 tmin = min(ta, tb);
         float t_enter = max(max(tmin.x, tmin.y), tmin.z);
         r.t_start = max(t_enter, frame.eye_near.w / max(r.cos_view, 1e-6));
-        r.start = v_eye_local + r.t_start * r.dir;
+        r.start = r.origin + r.t_start * r.dir;
     }
     return r;
 }
@@ -91,8 +105,8 @@ BoxRay box_ray() {
 float box_exit(BoxRay r) {
     vec3 half_size = v_radii * BOX_MARGIN;
     vec3 safe_dir = mix(r.dir, vec3(1e-30), equal(r.dir, vec3(0.0)));
-    vec3 ta = (-half_size - v_eye_local) / safe_dir;
-    vec3 tb = (half_size - v_eye_local) / safe_dir;
+    vec3 ta = (-half_size - r.origin) / safe_dir;
+    vec3 tb = (half_size - r.origin) / safe_dir;
     vec3 tmax = max(ta, tb);
     return min(min(tmax.x, tmax.y), tmax.z);
 }
@@ -100,5 +114,6 @@ float box_exit(BoxRay r) {
 
 // Reversed-Z depth of a point at distance t along the ray.
 float ray_depth(BoxRay r, float t) {
+    if (ORTHOGRAPHIC == 1u) return ortho_depth(t);
     return frame.eye_near.w / (t * r.cos_view);
 }

@@ -11,4 +11,10 @@ const float BOX_MARGIN = 1.02;
 // dimension; engine: vk::command::dispatch): the linear number of this group.
 #define LINEAR_GROUP (gl_WorkGroupID.x + gl_WorkGroupID.y * 65535u)
 
+// 1: the camera is orthographic (engine: vk::pipeline::ORTHOGRAPHIC_CONSTANT_ID, the camera
+// contract in scene::camera): every pixel's ray has the view direction and starts on the eye's
+// plane, and depth is affine in the view depth. A specialisation constant, so a perspective
+// pipeline compiles to the same code as before the orthographic camera existed.
+layout(constant_id = 100) const uint ORTHOGRAPHIC = 0u;
+
 #endif

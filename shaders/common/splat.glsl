@@ -43,7 +43,9 @@ const uint TILE = 16u;
 // What the splat pass pushes (engine: render::splat::SplatPush, 128 bytes): uniform values,
 // where loads through a buffer address would be made once per lane on lavapipe.
 struct SplatPush {
-    vec4 row0, row1, row3;  // rows 0, 1, 3 of the view-projection (row3.xyz: unit forward)
+    // Rows 0, 1, 3 of the view-projection (row3.xyz: unit forward); orthographic: rows 0, 1, 2
+    // (row 3 is (0, 0, 0, 1) there, row 2 the affine depth).
+    vec4 row0, row1, row3;
     vec4 eye_near;          // xyz eye (relative to the scene origin), w near plane
     vec4 background;
     uvec4 size_count;       // width, height, glyph count, largest splatted area (pixels)
@@ -76,36 +78,56 @@ Glyph load_glyph(Instances ins, uint i) {
 struct SplatView {
     vec3 eye;
     float near;
-    vec3 ray0;    // world direction through NDC (0, 0), forward component 1
-    vec3 ray_dx;  // its change per unit NDC x
+    vec3 ray0;    // world direction through NDC (0, 0), forward component 1 (orthographic: f)
+    vec3 ray_dx;  // its change per unit NDC x (orthographic: the origin's)
     vec3 ray_dy;  // per unit NDC y (Vulkan's, pointing down)
     vec2 size;
+    vec2 depth_ab;  // orthographic: reversed-Z depth = a·s + b at view depth s
 };
 
 // From the view-projection matrix: clip x = sx·r·(p − eye), clip y = −sy·u·(p − eye),
 // clip w = f·(p − eye), so the ray with f·d = 1 through NDC (x, y) is
-// d = f + x·row0/|row0|² + y·row1/|row1|² (rows of the 3×3 part).
+// d = f + x·row0/|row0|² + y·row1/|row1|² (rows of the 3×3 part). Orthographic (`row3` is then
+// row 2, a·f·(p − eye) + b with a = −1/(far − near)): the ray through NDC (x, y) is
+// eye + x·row0/|row0|² + y·row1/|row1|² + s·f.
 SplatView splat_view_rows(vec4 row0, vec4 row1, vec4 row3, vec4 eye_near, uvec2 size) {
     SplatView v;
     v.eye = eye_near.xyz;
     v.near = eye_near.w;
-    v.ray0 = row3.xyz;
+    v.ray0 = ORTHOGRAPHIC == 1u ? -normalize(row3.xyz) : row3.xyz;
     v.ray_dx = row0.xyz / dot(row0.xyz, row0.xyz);
     v.ray_dy = row1.xyz / dot(row1.xyz, row1.xyz);
     v.size = vec2(size);
+    v.depth_ab = vec2(-length(row3.xyz), dot(row3.xyz, v.eye) + row3.w);
     return v;
 }
 
 SplatView splat_view(mat4 view_proj, vec4 eye_near, uvec2 size) {
     mat4 t = transpose(view_proj);
-    return splat_view_rows(t[0], t[1], t[3], eye_near, size);
+    return splat_view_rows(t[0], t[1], ORTHOGRAPHIC == 1u ? t[2] : t[3], eye_near, size);
+}
+
+// The reversed-Z depth of view depth s, and back.
+float splat_depth(SplatView v, float s) {
+    return ORTHOGRAPHIC == 1u ? v.depth_ab.x * s + v.depth_ab.y : v.near / s;
+}
+float splat_view_depth(SplatView v, float depth) {
+    return ORTHOGRAPHIC == 1u ? (depth - v.depth_ab.y) / v.depth_ab.x : v.near / depth;
 }
 
 // The view ray through a pixel centre: world direction whose forward component is 1, so that
 // the ray parameter is the view distance.
 vec3 pixel_ray(SplatView v, uvec2 pixel) {
+    if (ORTHOGRAPHIC == 1u) return v.ray0;
     vec2 ndc = (vec2(pixel) + 0.5) * 2.0 / v.size - 1.0;
     return v.ray0 + ndc.x * v.ray_dx + ndc.y * v.ray_dy;
+}
+
+// Where that ray starts: the eye, or (orthographic) its point on the eye's plane.
+vec3 pixel_origin(SplatView v, uvec2 pixel) {
+    if (ORTHOGRAPHIC == 0u) return v.eye;
+    vec2 ndc = (vec2(pixel) + 0.5) * 2.0 / v.size - 1.0;
+    return v.eye + ndc.x * v.ray_dx + ndc.y * v.ray_dy;
 }
 
 // Entry of the ray o + s·d into the unit sphere (o, d in the unit-sphere frame of a glyph, the
@@ -209,18 +231,19 @@ GlyphRays glyph_rays(Glyph g, vec3 eye) {
 
 // The thin-glyph test: start where the ray enters the glyph's box (1.02 × the radii), with the
 // entered face's coordinate set exactly (what the box proxies' rasterised face point gives the
-// raster methods), and solve from there. Returns the view distance, or < 0.
-float thin_glyph_hit(GlyphRays r, vec3 dir, out vec3 q, out uint steps) {
+// raster methods), and solve from there. `e` is the ray's origin in the glyph frame (r.e but
+// for orthographic rays). Returns the view distance, or < 0.
+float thin_glyph_hit(GlyphRays r, vec3 e, vec3 dir, out vec3 q, out uint steps) {
     steps = 0u;
     vec3 dl = r.Rt * dir;
     vec3 half_size = r.radii * BOX_MARGIN;
     vec3 inv = 1.0 / mix(dl, vec3(1e-30), equal(dl, vec3(0.0)));
-    vec3 ta = (-half_size - r.e) * inv, tb = (half_size - r.e) * inv;
+    vec3 ta = (-half_size - e) * inv, tb = (half_size - e) * inv;
     vec3 tmin = min(ta, tb), tmax = max(ta, tb);
     float t_enter = max(max(tmin.x, tmin.y), tmin.z);
     float t_exit = min(min(tmax.x, tmax.y), tmax.z);
     if (t_enter > t_exit || t_enter < 0.0) return -1.0;
-    vec3 p = r.e + t_enter * dl;
+    vec3 p = e + t_enter * dl;
     vec3 face = mix(half_size, -half_size, greaterThan(dl, vec3(0.0)));
     if (t_enter == tmin.x) p.x = face.x;
     else if (t_enter == tmin.y) p.y = face.y;
@@ -248,18 +271,21 @@ float unit_sphere_hit(vec3 o, vec3 d) {
 #endif
 }
 
-// The glyph's hit along `dir` (forward component 1) from the eye: the view distance (< 0 for a
-// miss), the hit point q in the unit-sphere frame and the marching steps.
-float glyph_hit(GlyphRays r, vec3 dir, out vec3 q, out uint steps) {
-    if (r.thin) return thin_glyph_hit(r, dir, q, steps);
+// The glyph's hit along `dir` (forward component 1) from `origin` − eye (world; 0 but for
+// orthographic rays): the view distance (< 0 for a miss), the hit point q in the unit-sphere
+// frame and the marching steps.
+float glyph_hit(GlyphRays r, vec3 from_eye, vec3 dir, out vec3 q, out uint steps) {
+    vec3 e = r.e + r.Rt * from_eye;
+    if (r.thin) return thin_glyph_hit(r, e, dir, q, steps);
+    vec3 o = r.o + r.to_unit * from_eye;
     vec3 d = r.to_unit * dir;
 #ifdef SPLAT_MARCH_SDF
-    float s = unit_sphere_march(r.o, d, steps);
+    float s = unit_sphere_march(o, d, steps);
 #else
     steps = 0u;
-    float s = unit_sphere_entry(r.o, d);
+    float s = unit_sphere_entry(o, d);
 #endif
-    q = r.o + s * d;
+    q = o + s * d;
     return s;
 }
 #endif  // COMMON_SPLAT_GLSL

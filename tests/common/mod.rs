@@ -94,24 +94,50 @@ pub fn data_dir() -> Option<PathBuf> {
     None
 }
 
-/// The camera contract, written out independently of the engine.
+/// The camera contract (README, "Camera"), written out independently of the engine: a pinhole,
+/// or with `orthographic` parallel rays along the view direction from the eye's plane, the
+/// view 2·|target − eye|·tan(fov/2) high.
 #[derive(Clone, Copy, Debug)]
 pub struct PinholeCamera {
     pub eye: DVec3,
     pub target: DVec3,
     pub up: DVec3,
     pub fov_y_deg: f64,
+    pub orthographic: bool,
 }
 
 impl PinholeCamera {
+    /// The engine camera's numbers (its projection included).
+    pub fn of(c: &glyphmarch::Camera) -> Self {
+        PinholeCamera {
+            eye: c.eye,
+            target: c.target,
+            up: c.up,
+            fov_y_deg: c.fov_y_deg,
+            orthographic: c.projection == glyphmarch::scene::Projection::Orthographic,
+        }
+    }
+
+    /// The unit direction of pixel (i, j)'s ray.
     pub fn ray(&self, i: u32, j: u32, w: u32, h: u32) -> DVec3 {
+        self.ray_from(i, j, w, h).1
+    }
+
+    /// (origin, unit direction) of pixel (i, j)'s ray.
+    pub fn ray_from(&self, i: u32, j: u32, w: u32, h: u32) -> (DVec3, DVec3) {
         let f = (self.target - self.eye).normalize();
         let r = f.cross(self.up).normalize();
         let u = r.cross(f);
         let nx = 2.0 * (i as f64 + 0.5) / w as f64 - 1.0;
         let ny = 1.0 - 2.0 * (j as f64 + 0.5) / h as f64;
         let t = (self.fov_y_deg.to_radians() / 2.0).tan();
-        (f + nx * t * (w as f64 / h as f64) * r + ny * t * u).normalize()
+        let aspect = w as f64 / h as f64;
+        if self.orthographic {
+            let half = (self.target - self.eye).length() * t;
+            (self.eye + nx * half * aspect * r + ny * half * u, f)
+        } else {
+            (self.eye, (f + nx * t * aspect * r + ny * t * u).normalize())
+        }
     }
 
     pub fn forward(&self) -> DVec3 {
@@ -129,8 +155,14 @@ impl PinholeCamera {
             return None;
         }
         let t = (self.fov_y_deg.to_radians() / 2.0).tan();
-        let nx = v.dot(r) / z / (t * w as f64 / h as f64);
-        let ny = v.dot(u) / z / t;
+        // Half the view's height at p: z·t, or (orthographic) |target − eye|·t at every depth.
+        let half = if self.orthographic {
+            (self.target - self.eye).length() * t
+        } else {
+            z * t
+        };
+        let nx = v.dot(r) / (half * w as f64 / h as f64);
+        let ny = v.dot(u) / half;
         let i = ((nx + 1.0) / 2.0 * w as f64).floor();
         let j = ((1.0 - ny) / 2.0 * h as f64).floor();
         (i >= 0.0 && j >= 0.0 && i < w as f64 && j < h as f64).then_some((i as u32, j as u32))
@@ -190,11 +222,11 @@ pub fn raycast(
     let mut out = Vec::with_capacity((w * h) as usize);
     for j in 0..h {
         for i in 0..w {
-            let d = cam.ray(i, j, w, h);
+            let (o, d) = cam.ray_from(i, j, w, h);
             let t_min = near / d.dot(f);
             let mut best: Option<Hit> = None;
             for (g, e) in glyphs.iter().enumerate() {
-                if let Some(t) = intersect(e, cam.eye, d, t_min) {
+                if let Some(t) = intersect(e, o, d, t_min) {
                     match &mut best {
                         Some(b) if t < b.t => {
                             b.gap = b.t - t;

@@ -326,6 +326,10 @@ pub struct ViewpointArgs {
     /// image's left).
     #[arg(long, requires = "view")]
     pub radiological: bool,
+    /// perspective or orthographic (parallel rays; the view's height is what the perspective
+    /// camera shows at its target). Default: the scene camera's, perspective if it names none.
+    #[arg(long)]
+    pub projection: Option<glyphmarch::scene::Projection>,
 }
 
 impl ViewpointArgs {
@@ -337,6 +341,9 @@ impl ViewpointArgs {
                 self.radiological,
                 glyphmarch::scene::view::VIEW_FOV_DEG,
             );
+        }
+        if let Some(p) = self.projection {
+            scene.set_projection(p);
         }
     }
 }
@@ -378,6 +385,9 @@ pub struct ViewArgs {
     /// Start with the auto-rotation on.
     #[arg(long)]
     pub rotate: bool,
+    /// Start with the orientation letters (R/L, A/P, S/I) at the window's edges (key l).
+    #[arg(long)]
+    pub labels: bool,
     /// Test aid: resize the window through a fixed sequence (incl. zero size) while running,
     /// N times over (`--script-resizes` alone: once).
     #[arg(long, hide = true, num_args = 0..=1, default_missing_value = "1", default_value = "0",

@@ -98,11 +98,9 @@ fn render(a: &RenderArgs) -> Result<Outcome, Error> {
     let ctx = open(&a.device)?;
     let mut renderer = Renderer::new(&ctx, &scene, size)?;
     renderer.set_culling(a.cull.cull.0)?;
+    renderer.set_orientation_labels(a.labels)?;
     let camera = scene.camera_or_default();
-    let mut image = renderer.render(method, &camera)?;
-    if a.labels {
-        glyphmarch::render::labels::draw_orientation_labels(&mut image, &camera);
-    }
+    let image = renderer.render(method, &camera)?;
     image.save_png_encoded(&a.out, a.encoding.into())?;
     eprintln!(
         "rendered {} ellipsoids and {} cones with {method} at {}x{} to {}",
@@ -152,6 +150,7 @@ fn view(a: ViewArgs) -> Result<Outcome, Error> {
         frames: a.frames,
         screenshot: a.screenshot,
         rotate: a.rotate || preset.is_some(),
+        labels: a.labels,
         cull: a.cull.cull.0,
         script_resizes: a.script_resizes,
         script_keys: a.script_keys,

@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 use glyphmarch::bench::stats::summarize;
 use glyphmarch::present::{FrameReport, Presenter, Skip};
 use glyphmarch::render::{Proxy, SdfSettings};
+use glyphmarch::scene::Projection;
 use glyphmarch::vk::surface::{self, PresentMode, Surface};
 use glyphmarch::{Camera, Context, ContextOptions, Error, Method, RenderedImage, Renderer, Scene};
 use winit::application::ApplicationHandler;
@@ -68,6 +69,8 @@ pub struct ViewOptions {
     /// `--frames`: where the last frame goes; otherwise where `s` saves.
     pub screenshot: Option<PathBuf>,
     pub rotate: bool,
+    /// Orientation letters from the first frame.
+    pub labels: bool,
     pub cull: glyphmarch::render::Culling,
     /// How many times to run the scripted resize sequence (0: never).
     pub script_resizes: u32,
@@ -116,11 +119,13 @@ pub enum Action {
     Method(Method),
     ToggleCones,
     ToggleRotation,
+    ToggleLabels,
+    ToggleProjection,
     Screenshot,
     Quit,
 }
 
-/// The action of a key by name: `1`–`5`, `c`, `r`, `s` (any case), `esc`/`escape`.
+/// The action of a key by name: `1`–`5`, `c`, `r`, `l`, `o`, `s` (any case), `esc`/`escape`.
 pub fn action_for_name(name: &str) -> Option<Action> {
     Some(match name.to_ascii_lowercase().as_str() {
         "1" => Action::Method(Method::Poly(100)),
@@ -130,6 +135,8 @@ pub fn action_for_name(name: &str) -> Option<Action> {
         "5" => Action::Method(Method::Analytic(Proxy::default())),
         "c" => Action::ToggleCones,
         "r" => Action::ToggleRotation,
+        "l" => Action::ToggleLabels,
+        "o" => Action::ToggleProjection,
         "s" => Action::Screenshot,
         "esc" | "escape" => Action::Quit,
         _ => return None,
@@ -356,6 +363,7 @@ impl Viewer {
         self.window.size = (size.width, size.height);
         let mut renderer = Renderer::new(&ctx, &self.options.scene, (w, h))?;
         renderer.set_culling(self.options.cull)?;
+        renderer.set_orientation_labels(self.options.labels)?;
         renderer.prepare(self.controls.method)?;
         let presenter = Presenter::new(&ctx, surface, self.options.present, self.window.size, 2)?;
         eprintln!(
@@ -415,6 +423,24 @@ impl Viewer {
                     "auto-rotation: {}",
                     if self.controls.rotate { "on" } else { "off" }
                 );
+            }
+            Action::ToggleLabels => {
+                let shown = !run.renderer.orientation_labels();
+                run.renderer.set_orientation_labels(shown)?;
+                eprintln!("orientation letters: {}", if shown { "on" } else { "off" });
+            }
+            Action::ToggleProjection => {
+                let projection = match run.renderer.projection() {
+                    Projection::Perspective => Projection::Orthographic,
+                    Projection::Orthographic => Projection::Perspective,
+                };
+                // The pipelines of the other projection go: frames in flight must be done.
+                run.ctx.wait_idle()?;
+                run.renderer.set_projection(projection);
+                run.renderer.prepare(self.controls.method)?;
+                let orbit = &mut self.controls.orbit;
+                orbit.camera = orbit.camera.with_projection(projection);
+                eprintln!("projection: {}", projection.name());
             }
             Action::Screenshot => self.screenshots.requested = true,
             Action::Quit => event_loop.exit(),
@@ -854,6 +880,8 @@ mod tests {
         assert_eq!(action_for_name("C"), Some(Action::ToggleCones));
         assert_eq!(action_for_name("r"), Some(Action::ToggleRotation));
         assert_eq!(action_for_name("s"), Some(Action::Screenshot));
+        assert_eq!(action_for_name("L"), Some(Action::ToggleLabels));
+        assert_eq!(action_for_name("o"), Some(Action::ToggleProjection));
         assert_eq!(
             action_for_key(&Key::Named(NamedKey::Escape)),
             Some(Action::Quit)

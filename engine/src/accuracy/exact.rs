@@ -139,8 +139,9 @@ pub fn normal(e: &Ellipsoid, p: DVec3) -> DVec3 {
 
 const TILE: u32 = 16;
 
-/// The exact hit per pixel (row-major, row 0 at the top) for `camera` at `size`, ignoring
-/// surfaces closer than `near` along the view direction (as the device's near plane does).
+/// The exact hit per pixel (row-major, row 0 at the top) for `camera` at `size` (either
+/// projection: each pixel's ray from [`Camera::pixel_ray`]), ignoring surfaces closer than
+/// `near` along the view direction (as the device's near plane does).
 pub fn exact_image(
     scene: &Scene,
     camera: &Camera,
@@ -178,7 +179,7 @@ pub fn exact_image(
                 for (jj, &j) in rows.iter().enumerate() {
                     for i in 0..w {
                         let tile = (j / TILE) * tiles_x + i / TILE;
-                        let dir = camera.ray(i as f64, j as f64, w, h);
+                        let (origin, dir) = camera.pixel_ray(i as f64, j as f64, w, h);
                         let cos = dir.dot(f);
                         let t_min = near / cos;
                         let mut best: Option<(f64, u32, DVec3, f64)> = None;
@@ -186,12 +187,12 @@ pub fn exact_image(
                         for &g in &bins[tile as usize] {
                             let hit = if (g as usize) < n_ell {
                                 let e = &ellipsoids[g as usize];
-                                intersect(e, camera.eye, dir, t_min).map(|t| {
-                                    (t, normal(e, camera.eye + t * dir), e.radii.max_element())
+                                intersect(e, origin, dir, t_min).map(|t| {
+                                    (t, normal(e, origin + t * dir), e.radii.max_element())
                                 })
                             } else {
                                 let c = &scene.cones[g as usize - n_ell];
-                                intersect_cone(c, camera.eye, dir, t_min)
+                                intersect_cone(c, origin, dir, t_min)
                                     .map(|(t, n)| (t, n, c.half_size))
                             };
                             if let Some((t, n, size)) = hit {
@@ -226,8 +227,11 @@ fn screen_rect(
     let (w, h) = size;
     let full = (0, 0, w - 1, h - 1);
     let (f, r, u) = camera.basis();
+    // NDC = (c·r, c·u) / (z·t) (perspective) or / (h/2) (orthographic), times 1/aspect in x.
     let t = (camera.fov_y_deg.to_radians() * 0.5).tan();
     let aspect = w as f64 / h as f64;
+    let ortho = camera.projection == crate::scene::Projection::Orthographic;
+    let half_height = 0.5 * camera.ortho_height();
     let (lo, hi) = bounds;
     let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for k in 0..8 {
@@ -237,11 +241,12 @@ fn screen_rect(
             if k & 4 == 0 { lo.z } else { hi.z },
         ) - camera.eye;
         let z = c.dot(f);
-        if z <= near {
+        if z <= near && !ortho {
             return full;
         }
-        let nx = c.dot(r) / z / (t * aspect);
-        let ny = c.dot(u) / z / t;
+        let scale = if ortho { half_height } else { z * t };
+        let nx = c.dot(r) / scale / aspect;
+        let ny = c.dot(u) / scale;
         let px = (nx + 1.0) * 0.5 * w as f64;
         let py = (1.0 - ny) * 0.5 * h as f64;
         x0 = x0.min(px);

@@ -168,14 +168,19 @@ impl Reference {
                         let d = img.depth[k];
                         (d > 0.0).then(|| ExactHit {
                             glyph: 0,
-                            view_depth: img.near / d as f64,
+                            view_depth: img.depth_map.view_depth(d).unwrap_or(f64::NAN),
                             normal: decode_normal(debug[k]),
                             size: debug[k][3] as f64,
                         })
                     })
                     .collect()
             }
-            _ => exact_image(scene, camera, renderer.size(), renderer.near_plane(camera)),
+            _ => exact_image(
+                scene,
+                &renderer.drawn_camera(camera),
+                renderer.size(),
+                renderer.near_plane(camera),
+            ),
         };
         Ok(Reference { hits, truth })
     }
@@ -223,7 +228,7 @@ pub fn compare(
                 inter += 1;
                 union += 1;
                 if d > 0.0 {
-                    let depth = img.near / d as f64;
+                    let depth = img.depth_map.view_depth(d).unwrap_or(f64::NAN);
                     let err = (depth - e.view_depth).abs() / e.size;
                     if err > 0.5 {
                         wrong_surface += 1;

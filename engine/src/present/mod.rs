@@ -234,7 +234,7 @@ impl Presenter {
                         height: extent.height,
                         rgba,
                         depth: Vec::new(),
-                        near: renderer.near_plane(camera),
+                        depth_map: renderer.depth_map(camera),
                         debug: None,
                     }
                 }

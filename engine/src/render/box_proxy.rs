@@ -17,6 +17,7 @@ use super::spec_constants::{ConeConstants, SdfConstants, SuperquadricConstants};
 use super::target::{Attachments, DEPTH_FORMAT};
 use super::FRONT_FACE;
 use crate::error::Result;
+use crate::scene::camera::Projection;
 use crate::scene::FrameConstants;
 use crate::vk::command::RenderPass;
 use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline};
@@ -113,12 +114,14 @@ pub struct ProxyPass {
 }
 
 impl ProxyPass {
-    /// `proxy` applies to ellipsoids; cones always draw their boxes.
+    /// `proxy` applies to ellipsoids; cones always draw their boxes. The shaders are
+    /// specialised for `projection`.
     pub fn new(
         ctx: &Arc<Context>,
         shader: ProxyShader,
         proxy: Proxy,
         attachments: Attachments,
+        projection: Projection,
     ) -> Result<Self> {
         let mut bindings = [ellipsoid_binding(0)];
         let mut attributes = ellipsoid_attributes(0, 0);
@@ -174,6 +177,7 @@ impl ProxyPass {
                 depth_format: DEPTH_FORMAT,
                 push_constant_size: std::mem::size_of::<FrameConstants>() as u32,
                 specialization: &spec,
+                orthographic: projection == Projection::Orthographic,
             },
         )?;
         let box_indices = box_indices();

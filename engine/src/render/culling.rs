@@ -4,6 +4,7 @@
 
 use glam::DVec3;
 
+use crate::scene::camera::Projection;
 use crate::scene::{Camera, Ellipsoid};
 
 /// A contiguous range of instances whose glyphs lie in one cell of a coarse grid.
@@ -127,31 +128,43 @@ pub fn build_bricks(glyphs: &[Ellipsoid]) -> (Vec<usize>, Vec<Brick>) {
 }
 
 /// The four side planes and the near plane of a camera's frustum (no far plane: the
-/// projection is infinite).
+/// perspective projection is infinite, and the orthographic far plane lies beyond the scene).
 pub struct Frustum {
     eye: DVec3,
     forward: DVec3,
     near: f64,
-    /// Outward unit normals of the side planes, through the eye.
-    sides: [DVec3; 4],
+    /// Outward unit normals of the side planes and their distances from the eye: through the
+    /// eye (perspective, 0) or parallel to the view direction (orthographic, half the view's
+    /// width or height).
+    sides: [(DVec3, f64); 4],
 }
 
 impl Frustum {
     /// The frustum of `camera` at aspect ratio width/height, from `near` on (no far plane).
     pub fn new(camera: &Camera, aspect: f64, near: f64) -> Self {
         let (f, r, u) = camera.basis();
-        let ty = (camera.fov_y_deg.to_radians() * 0.5).tan();
-        let tx = ty * aspect;
+        let sides = match camera.projection {
+            Projection::Perspective => {
+                let ty = (camera.fov_y_deg.to_radians() * 0.5).tan();
+                let tx = ty * aspect;
+                [
+                    ((r - f * tx).normalize(), 0.0),
+                    ((-r - f * tx).normalize(), 0.0),
+                    ((u - f * ty).normalize(), 0.0),
+                    ((-u - f * ty).normalize(), 0.0),
+                ]
+            }
+            Projection::Orthographic => {
+                let hy = 0.5 * camera.ortho_height();
+                let hx = hy * aspect;
+                [(r, hx), (-r, hx), (u, hy), (-u, hy)]
+            }
+        };
         Frustum {
             eye: camera.eye,
             forward: f,
             near,
-            sides: [
-                (r - f * tx).normalize(),
-                (-r - f * tx).normalize(),
-                (u - f * ty).normalize(),
-                (-u - f * ty).normalize(),
-            ],
+            sides,
         }
     }
 
@@ -161,7 +174,7 @@ impl Frustum {
         if v.dot(self.forward) < self.near - radius {
             return false;
         }
-        self.sides.iter().all(|n| v.dot(*n) <= radius)
+        self.sides.iter().all(|(n, d)| v.dot(*n) - d <= radius)
     }
 
     /// Distance from the eye to the nearest point of a sphere (0 inside it).
@@ -227,5 +240,28 @@ mod tests {
         assert!(f.sphere_visible(DVec3::new(10.0, 0.0, 0.0), 8.0));
         // The eye inside a sphere: kept.
         assert!(f.sphere_visible(DVec3::new(0.0, 0.0, 10.0), 0.5));
+    }
+
+    /// Orthographic: the sides are parallel planes half the view's size from the axis, so a
+    /// sphere's visibility does not depend on its depth.
+    #[test]
+    fn orthographic_frustum_is_a_box() {
+        let cam = Camera::new(DVec3::new(0.0, 0.0, 10.0), DVec3::ZERO, DVec3::Y, 40.0)
+            .unwrap()
+            .with_projection(Projection::Orthographic);
+        let half = 0.5 * cam.ortho_height(); // 3.64 at aspect 1
+        let f = Frustum::new(&cam, 1.0, 0.01);
+        for z in [9.0, 0.0, -50.0] {
+            assert!(f.sphere_visible(DVec3::new(half + 0.9, 0.0, z), 1.0));
+            assert!(!f.sphere_visible(DVec3::new(half + 1.1, 0.0, z), 1.0));
+            assert!(!f.sphere_visible(DVec3::new(0.0, -half - 1.1, z), 1.0));
+        }
+        // Behind the eye's plane: dropped, however close to the axis.
+        assert!(!f.sphere_visible(DVec3::new(0.0, 0.0, 12.0), 1.0));
+        // Perspective keeps x = half + 0.9 at z = 0 (the half-angle reaches 3.64) but not far
+        // nearer the eye, where the orthographic view still shows it.
+        let p = Frustum::new(&cam.with_projection(Projection::Perspective), 1.0, 0.01);
+        assert!(!p.sphere_visible(DVec3::new(half + 1.5, 0.0, 8.0), 1.0));
+        assert!(f.sphere_visible(DVec3::new(half + 0.5, 0.0, 8.0), 1.0));
     }
 }

@@ -1,14 +1,18 @@
-//! Orientation letters (R/L/A/P/S/I) drawn into a rendered image at its edges, the directions
-//! each edge points to in world RAS space (`scene::view::edge_letters`): what mrview, FSLeyes
-//! and Slicer show so a reader knows the subject's right from left. A 5×7 bitmap font, scaled
-//! with the image, light letters with a dark outline so they read on any background.
+//! Orientation letters (R/L/A/P/S/I) at the edges of an image, the directions each edge points
+//! to in world RAS space (`scene::view::edge_letters`): what mrview, FSLeyes and Slicer show so
+//! a reader knows the subject's right from left. A 5×7 bitmap font, scaled with the image,
+//! light letters with a dark outline so they read on any background.
+//!
+//! The renderer draws them on the device ([`super::label_overlay`], `render --labels` and the
+//! viewer's `l`); [`draw_orientation_labels`] draws the same pixels on the CPU, the reference
+//! the overlay is tested against.
 
 use super::target::RenderedImage;
 use crate::scene::view::edge_letters;
 use crate::scene::Camera;
 
 /// Rows of a 5-wide glyph, top first, bit 4 the leftmost column.
-fn glyph(c: char) -> [u8; 7] {
+pub(crate) fn glyph(c: char) -> [u8; 7] {
     match c {
         'R' => [0x1e, 0x11, 0x11, 0x1e, 0x14, 0x12, 0x11],
         'L' => [0x10, 0x10, 0x10, 0x10, 0x10, 0x10, 0x1f],
@@ -20,24 +24,35 @@ fn glyph(c: char) -> [u8; 7] {
     }
 }
 
-/// Letter colour (linear RGB, 8-bit) and its outline's.
+/// Letter colour (linear RGB, 8-bit) and its outline's (`shaders/label.frag` writes the same).
 const INK: [u8; 3] = [235, 235, 235];
 const OUTLINE: [u8; 3] = [0, 0, 0];
 
-/// Draws the four edge letters of `camera` into `image`: left and right at mid-height, top and
-/// bottom at mid-width. Letter cells are `scale` = max(1, height / 160) pixels.
-pub fn draw_orientation_labels(image: &mut RenderedImage, camera: &Camera) {
+/// Where the four edge letters of `camera` go in a `w`×`h` image: left and right at mid-height,
+/// top and bottom at mid-width, each (letter, left column, top row); and the cell size `scale`
+/// = max(1, h / 160) pixels. A letter's ink covers 5×7 cells, its outline one cell more around.
+pub fn label_places(camera: &Camera, w: u32, h: u32) -> (i64, [(char, i64, i64); 4]) {
     let [left, right, top, bottom] = edge_letters(camera);
-    let (w, h) = (image.width as i64, image.height as i64);
+    let (w, h) = (w as i64, h as i64);
     let scale = (h / 160).max(1);
     let (gw, gh) = (5 * scale, 7 * scale);
     let margin = 3 * scale;
-    let places = [
-        (left, margin, (h - gh) / 2),
-        (right, w - margin - gw, (h - gh) / 2),
-        (top, (w - gw) / 2, margin),
-        (bottom, (w - gw) / 2, h - margin - gh),
-    ];
+    (
+        scale,
+        [
+            (left, margin, (h - gh) / 2),
+            (right, w - margin - gw, (h - gh) / 2),
+            (top, (w - gw) / 2, margin),
+            (bottom, (w - gw) / 2, h - margin - gh),
+        ],
+    )
+}
+
+/// Draws the four edge letters of `camera` into `image` on the CPU ([`label_places`]).
+pub fn draw_orientation_labels(image: &mut RenderedImage, camera: &Camera) {
+    let (scale, places) = label_places(camera, image.width, image.height);
+    let (w, h) = (image.width as i64, image.height as i64);
+    let (gw, gh) = (5 * scale, 7 * scale);
     for (c, x0, y0) in places {
         let rows = glyph(c);
         let ink = |x: i64, y: i64| {
@@ -77,7 +92,7 @@ mod tests {
             height: h,
             rgba: vec![50; (w * h * 4) as usize],
             depth: vec![0.0; (w * h) as usize],
-            near: 1.0,
+            depth_map: crate::scene::DepthMap::Perspective { near: 1.0 },
             debug: None,
         }
     }

@@ -12,6 +12,7 @@ use super::target::{Attachments, DEPTH_FORMAT};
 use super::FRONT_FACE;
 use crate::error::{Error, Result};
 use crate::mesh::repulsion_sphere;
+use crate::scene::camera::Projection;
 use crate::scene::FrameConstants;
 use crate::vk::command::RenderPass;
 use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline};
@@ -32,8 +33,13 @@ pub struct MeshPass {
 }
 
 impl MeshPass {
-    /// The pipeline and sphere buffers for `poly{sphere_vertices}`.
-    pub fn new(ctx: &Arc<Context>, sphere_vertices: u32, attachments: Attachments) -> Result<Self> {
+    /// The pipeline and sphere buffers for `poly{sphere_vertices}`, shaded for `projection`.
+    pub fn new(
+        ctx: &Arc<Context>,
+        sphere_vertices: u32,
+        attachments: Attachments,
+        projection: Projection,
+    ) -> Result<Self> {
         let sphere = repulsion_sphere(sphere_vertices as usize, SPHERE_SEED)
             .map_err(|e| Error::Internal(format!("poly{sphere_vertices}: {e}")))?;
         // Triangles in vertex-cache order, vertices in first-use order (mesh::vertex_cache).
@@ -74,6 +80,7 @@ impl MeshPass {
                 depth_format: DEPTH_FORMAT,
                 push_constant_size: std::mem::size_of::<FrameConstants>() as u32,
                 specialization: &[],
+                orthographic: projection == Projection::Orthographic,
             },
         )?;
         let vertices = upload_device_local(

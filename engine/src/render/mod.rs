@@ -4,6 +4,7 @@
 pub mod box_proxy;
 pub mod culling;
 pub mod instances;
+pub mod label_overlay;
 pub mod labels;
 pub mod mesh;
 pub mod method;
@@ -27,12 +28,14 @@ pub use occlusion::Culling;
 pub use target::{Attachments, RenderTarget, RenderedImage};
 
 use crate::error::Result;
+use crate::scene::camera::{DepthMap, Projection};
 use crate::scene::{Camera, EllipsoidInstance, FrameConstants, Scene};
 use crate::vk::command::{submit_once, Encoder, RenderPass};
 use crate::vk::{Context, Image};
 use box_proxy::{ProxyPass, ProxyShader};
 use culling::{visible_ranges, Brick, BrickSorter, Frustum};
 use instances::InstanceBuffer;
+use label_overlay::LabelPass;
 use mesh::MeshPass;
 use occlusion::{OcclusionCuller, LATE_DRAW};
 use splat::SplatPass;
@@ -72,6 +75,11 @@ pub struct Renderer {
     /// World position that GPU coordinates are relative to (the scene's centre).
     origin: DVec3,
     radius: f64,
+    /// Distance from `origin` to the farthest thing drawn (glyphs and underlays): the
+    /// orthographic far plane lies beyond it.
+    reach: f64,
+    /// The projection the pipelines are built for ([`Renderer::set_projection`]).
+    projection: Projection,
     background: [f32; 3],
     ellipsoids: Option<InstanceBuffer>,
     cones: Option<InstanceBuffer>,
@@ -80,6 +88,8 @@ pub struct Renderer {
     splats: Vec<SplatPass>,
     /// Whether `record` draws the cones (a viewer toggles them).
     show_cones: bool,
+    /// Whether `record` draws the orientation letters.
+    show_labels: bool,
     /// The ellipsoid instances in spatial bricks, for culling and level of detail.
     bricks: Vec<Brick>,
     /// Which glyphs are skipped (default: bricks outside the view frustum).
@@ -88,6 +98,8 @@ pub struct Renderer {
     occlusion: Option<OcclusionCuller>,
     /// The slices' underlays, when the scene has any.
     underlay: Option<UnderlayPass>,
+    /// The orientation letters, when asked for ([`Renderer::set_orientation_labels`]).
+    labels: Option<LabelPass>,
 }
 
 impl Renderer {
@@ -130,6 +142,14 @@ impl Renderer {
             .iter()
             .filter_map(|f| f.underlay.clone())
             .collect();
+        let reach = underlays
+            .iter()
+            .flat_map(|u| {
+                let c = u.corner;
+                [c, c + u.edge_u, c + u.edge_v, c + u.edge_u + u.edge_v]
+            })
+            .map(|p| (p - origin).length())
+            .fold(radius, f64::max);
         let underlay = match underlays.is_empty() {
             true => None,
             false => Some(UnderlayPass::new(ctx, &underlays, attachments)?),
@@ -139,6 +159,8 @@ impl Renderer {
             target,
             origin,
             radius,
+            reach,
+            projection: scene.camera_or_default().projection,
             background: scene.background,
             ellipsoids,
             cones,
@@ -146,10 +168,12 @@ impl Renderer {
             poly: HashMap::new(),
             splats: Vec::new(),
             show_cones: true,
+            show_labels: false,
             bricks,
             culling: Culling::Frustum,
             occlusion: None,
             underlay,
+            labels: None,
         })
     }
 
@@ -244,6 +268,46 @@ impl Renderer {
             )
     }
 
+    /// The projection every camera is drawn with: the scene camera's when the renderer was made,
+    /// or the last [`Renderer::set_projection`]'s (a camera's own `projection` field is not
+    /// consulted per frame, since the pipelines are specialised for one).
+    pub fn projection(&self) -> Projection {
+        self.projection
+    }
+
+    /// Draws with `projection` from now on: the passes built for the other one are dropped
+    /// (the device must be done with them: wait for the frames in flight first) and rebuilt
+    /// by the next `prepare`.
+    pub fn set_projection(&mut self, projection: Projection) {
+        if projection != self.projection {
+            self.projection = projection;
+            self.proxies.clear();
+            self.poly.clear();
+            self.splats.clear();
+            self.occlusion = None;
+        }
+    }
+
+    /// `camera` as this renderer draws it (with its projection).
+    pub fn drawn_camera(&self, camera: &Camera) -> Camera {
+        camera.with_projection(self.projection)
+    }
+
+    /// Draws the orientation letters (R/L/A/P/S/I, [`labels`]) over frames recorded from now
+    /// on, or stops; the pipeline is built the first time they are asked for.
+    pub fn set_orientation_labels(&mut self, shown: bool) -> Result<()> {
+        if shown && self.labels.is_none() {
+            self.labels = Some(LabelPass::new(&self.ctx, self.target.attachments)?);
+        }
+        self.show_labels = shown;
+        Ok(())
+    }
+
+    /// Whether frames get the orientation letters.
+    pub fn orientation_labels(&self) -> bool {
+        self.show_labels
+    }
+
     /// Shows or hides the cones in frames recorded from now on (shown by default).
     pub fn set_cones_visible(&mut self, visible: bool) {
         self.show_cones = visible;
@@ -279,6 +343,7 @@ impl Renderer {
                 CONE_SHADER,
                 Proxy::Box,
                 self.target.attachments,
+                self.projection,
             )?);
         }
         if self.ellipsoids.is_none() {
@@ -286,7 +351,12 @@ impl Renderer {
         }
         if self.occlusion_culls(method) && self.occlusion.is_none() {
             let size = self.size();
-            self.occlusion = Some(OcclusionCuller::new(&self.ctx, self.glyph_count(), size)?);
+            self.occlusion = Some(OcclusionCuller::new(
+                &self.ctx,
+                self.glyph_count(),
+                size,
+                self.projection,
+            )?);
         }
         if let Some((shader, proxy)) = proxy_shader(method) {
             if !self
@@ -299,6 +369,7 @@ impl Renderer {
                     shader,
                     proxy,
                     self.target.attachments,
+                    self.projection,
                 )?);
             }
         }
@@ -316,6 +387,7 @@ impl Renderer {
                         self.target.attachments,
                         self.size(),
                         count,
+                        self.projection,
                     )?;
                     self.splats.push(pass);
                 }
@@ -332,8 +404,8 @@ impl Renderer {
 
     fn prepare_mesh(&mut self, n: u32) -> Result<()> {
         if !self.poly.contains_key(&n) {
-            self.poly
-                .insert(n, MeshPass::new(&self.ctx, n, self.target.attachments)?);
+            let pass = MeshPass::new(&self.ctx, n, self.target.attachments, self.projection)?;
+            self.poly.insert(n, pass);
         }
         Ok(())
     }
@@ -344,12 +416,25 @@ impl Renderer {
         ((camera.eye - self.origin).length() + self.radius) * 1e-5
     }
 
+    /// How depth encodes view depth for `camera` as drawn: near / z, or (orthographic) affine
+    /// between the near plane and a far plane beyond everything the scene draws.
+    pub fn depth_map(&self, camera: &Camera) -> DepthMap {
+        let camera = self.drawn_camera(camera);
+        let near = self.near_plane(&camera);
+        // Proxies reach past the glyphs (a box corner lies up to √3·1.02 radii from the centre,
+        // every centre within `reach` of the origin and every radius below it), and a proxy
+        // beyond the far plane would be clipped away: 3·reach bounds them all.
+        let farthest = camera.view_depth(self.origin) + 3.0 * self.reach;
+        let far = farthest.max(near) * (1.0 + 1e-3) + near;
+        camera.depth_map(near, far)
+    }
+
     /// The push constants every glyph pipeline gets for `camera` (camera.glsl's block).
     pub fn frame_constants(&self, camera: &Camera) -> FrameConstants {
         FrameConstants::new(
-            camera,
+            &self.drawn_camera(camera),
             self.origin,
-            self.near_plane(camera),
+            self.depth_map(camera),
             self.size(),
             self.background,
         )
@@ -357,6 +442,7 @@ impl Renderer {
 
     /// Records one frame (clear + draw) through `enc`. `prepare(method)` must have run.
     pub fn record(&self, enc: &mut Encoder<'_>, method: Method, camera: &Camera) {
+        let camera = &self.drawn_camera(camera);
         let frame = self.frame_constants(camera);
         let mut enc = enc.label(&format!("draw {method}"));
         // The compute half of `splat` runs before rendering begins.
@@ -384,6 +470,9 @@ impl Renderer {
             if let Some(p) = self.proxies.iter().find(|p| p.shader == CONE_SHADER) {
                 p.draw(&mut pass, &frame, cones, &[(0, cones.count)]);
             }
+        }
+        if let Some(labels) = self.labels.as_ref().filter(|_| self.show_labels) {
+            labels.draw(&mut pass, camera, self.size());
         }
     }
 
@@ -491,7 +580,6 @@ impl Renderer {
         frustum: &Frustum,
     ) {
         let (_, h) = self.size();
-        let px_per_unit_at_1 = h as f64 * 0.5 / (camera.fov_y_deg.to_radians() * 0.5).tan();
         let near = self.near_plane(camera);
         let mut by_level: HashMap<u32, Vec<(u32, u32)>> = HashMap::new();
         for b in &self.bricks {
@@ -499,7 +587,7 @@ impl Renderer {
                 continue;
             }
             let dist = frustum.distance(b.center, b.radius).max(near);
-            let level = poly_level(b.max_glyph_radius * px_per_unit_at_1 / dist);
+            let level = poly_level(b.max_glyph_radius * camera.pixels_per_unit(dist, h));
             let ranges = by_level.entry(level).or_default();
             match ranges.last_mut() {
                 Some((first, count)) if *first + *count == b.first => *count += b.count,
@@ -520,6 +608,6 @@ impl Renderer {
             self.record(enc, method, camera);
             self.target.record_readback(enc);
         })?;
-        self.target.read(self.near_plane(camera))
+        self.target.read(self.depth_map(camera))
     }
 }

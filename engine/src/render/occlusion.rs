@@ -27,6 +27,7 @@ use gpu_allocator::MemoryLocation;
 
 use super::instances::InstanceBuffer;
 use crate::error::Result;
+use crate::scene::camera::Projection;
 use crate::scene::FrameConstants;
 use crate::vk::command::Encoder;
 use crate::vk::pipeline::Pipeline;
@@ -157,8 +158,14 @@ fn pyramid_buffer(ctx: &Arc<Context>, levels: &[(u32, u32, u32)]) -> Result<Buff
 }
 
 impl OcclusionCuller {
-    /// `ctx.info.occlusion_culling` must hold (the renderer checks it).
-    pub fn new(ctx: &Arc<Context>, glyphs: u32, size: (u32, u32)) -> Result<Self> {
+    /// `ctx.info.occlusion_culling` must hold (the renderer checks it). The test is built for
+    /// `projection`.
+    pub fn new(
+        ctx: &Arc<Context>,
+        glyphs: u32,
+        size: (u32, u32),
+        projection: Projection,
+    ) -> Result<Self> {
         let cull = Pipeline::compute(
             ctx,
             "occlusion cull",
@@ -166,6 +173,7 @@ impl OcclusionCuller {
             &[],
             std::mem::size_of::<CullPush>() as u32,
             &[],
+            projection == Projection::Orthographic,
         )?;
         let reduce = Pipeline::compute(
             ctx,
@@ -174,6 +182,7 @@ impl OcclusionCuller {
             &[],
             std::mem::size_of::<PyramidPush>() as u32,
             &[],
+            false,
         )?;
         let n = glyphs.max(1) as u64;
         let levels = pyramid_levels(size);

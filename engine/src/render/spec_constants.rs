@@ -91,7 +91,11 @@ impl SuperquadricConstants {
     /// The engine's march settings for superquadrics at edge sharpness `gamma`.
     pub fn with_gamma(gamma: f32) -> Self {
         SuperquadricConstants {
-            max_steps: 128,
+            // 128 ran out on rays that graze the flat sides of sharp-edged glyphs (the bound
+            // h − 1 is loose near the edges), which the orthographic camera lines up with every
+            // ray of a face: 78 pixels of a disk's rim missing at 128, 2 at 512 (the
+            // orthographic superquadric test). Only those rays take the extra steps.
+            max_steps: 512,
             hit_eps: 1e-4,
             gamma,
         }

@@ -25,6 +25,7 @@ use super::method::{DistanceBound, SplatMarch, SplatSettings};
 use super::target::{Attachments, DEPTH_FORMAT};
 use super::FRONT_FACE;
 use crate::error::{Error, Result};
+use crate::scene::camera::Projection;
 use crate::scene::FrameConstants;
 use crate::vk::command::{Encoder, RenderPass};
 use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline};
@@ -38,7 +39,8 @@ use crate::vk::{Buffer, Context};
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct SplatPush {
     /// Rows 0, 1 and 3 of the view-projection matrix (row 2 is constant for the reversed-Z
-    /// infinite projection; row 3's xyz is the unit forward direction).
+    /// infinite projection; row 3's xyz is the unit forward direction). Orthographic: rows 0, 1
+    /// and 2 (row 3 is constant there, row 2 the affine depth).
     pub view_proj_rows: [[f32; 4]; 3],
     /// Eye position (world, relative to the scene origin) and the near-plane distance.
     pub eye_near: [f32; 4],
@@ -98,6 +100,8 @@ pub struct SplatPass {
     tiles: Buffer,
     raster_list: Buffer,
     size: (u32, u32),
+    /// Built for an orthographic camera (the push's third row is row 2, not 3).
+    orthographic: bool,
 }
 
 fn storage_usage() -> vk::BufferUsageFlags {
@@ -141,14 +145,16 @@ fn visibility_buffer(ctx: &Arc<Context>, size: (u32, u32)) -> Result<Buffer> {
 }
 
 impl SplatPass {
-    /// The pipelines and buffers for `settings` at a target of `size`.
+    /// The pipelines and buffers for `settings` at a target of `size`, for `projection`.
     pub fn new(
         ctx: &Arc<Context>,
         settings: SplatSettings,
         attachments: Attachments,
         size: (u32, u32),
         glyphs: u32,
+        projection: Projection,
     ) -> Result<Self> {
+        let orthographic = projection == Projection::Orthographic;
         if !ctx.info.compute_visibility {
             return Err(Error::MissingFeature(format!(
                 "method splat needs bufferDeviceAddress, shaderInt64, shaderFloat64, \
@@ -180,6 +186,7 @@ impl SplatPass {
             &defines,
             std::mem::size_of::<SplatPush>() as u32,
             &[],
+            orthographic,
         )?;
         let resolve_push = std::mem::size_of::<ResolveFrame>() as u32;
         let resolve = Pipeline::graphics(
@@ -198,6 +205,7 @@ impl SplatPass {
                 depth_format: DEPTH_FORMAT,
                 push_constant_size: resolve_push,
                 specialization: &[],
+                orthographic,
             },
         )?;
         defines.push(("SPLAT_PARAMS", "1"));
@@ -232,6 +240,7 @@ impl SplatPass {
                 depth_format: DEPTH_FORMAT,
                 push_constant_size: push,
                 specialization: &spec,
+                orthographic,
             },
         )?;
         let quad_indices = upload_device_local(
@@ -257,6 +266,7 @@ impl SplatPass {
             tiles: tile_buffer(ctx, size)?,
             raster_list,
             size,
+            orthographic,
         })
     }
 
@@ -279,7 +289,11 @@ impl SplatPass {
         let (w, h) = self.size;
         let vp = glam::Mat4::from_cols_array_2d(&frame.view_proj);
         SplatPush {
-            view_proj_rows: [vp.row(0).into(), vp.row(1).into(), vp.row(3).into()],
+            view_proj_rows: [
+                vp.row(0).into(),
+                vp.row(1).into(),
+                vp.row(if self.orthographic { 2 } else { 3 }).into(),
+            ],
             eye_near: frame.eye_near,
             background: frame.background,
             size_count: [w, h, glyphs.count, self.settings.max_area_px],

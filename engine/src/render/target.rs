@@ -8,6 +8,7 @@ use ash::vk;
 use gpu_allocator::MemoryLocation;
 
 use crate::error::{Error, Result};
+use crate::scene::camera::DepthMap;
 use crate::vk::command::{Encoder, ImageTransition, RenderPass};
 use crate::vk::{Buffer, Context, Image};
 
@@ -69,10 +70,10 @@ pub struct RenderedImage {
     pub height: u32,
     /// RGBA8, row 0 at the top.
     pub rgba: Vec<u8>,
-    /// Reversed-Z depth: near/distance along the view direction, 0 where nothing was drawn.
+    /// Reversed-Z depth as `depth_map` encodes the view depth, 0 where nothing was drawn.
     pub depth: Vec<f32>,
-    /// Near-plane distance the depth is relative to.
-    pub near: f64,
+    /// How `depth` encodes the view depth (near/z, or orthographic's affine map).
+    pub depth_map: DepthMap,
     /// With [`Attachments::ColorAndDebug`]: per pixel the surface's world normal in octahedral
     /// encoding (xy), its marching steps (z) and its glyph's size (w), as [`DEBUG_FORMAT`]
     /// says; zeros where nothing was drawn.
@@ -88,8 +89,13 @@ impl RenderedImage {
 
     /// Distance along the view direction at pixel (i, j); `None` where the background shows.
     pub fn view_depth(&self, i: u32, j: u32) -> Option<f64> {
-        let d = self.depth[(j * self.width + i) as usize];
-        (d > 0.0).then(|| self.near / d as f64)
+        self.depth_map
+            .view_depth(self.depth[(j * self.width + i) as usize])
+    }
+
+    /// The near-plane distance the depth is relative to.
+    pub fn near(&self) -> f64 {
+        self.depth_map.near()
     }
 
     /// Pixels whose colour differs from `background` (the coverage of the glyphs).
@@ -457,7 +463,7 @@ impl RenderTarget {
     }
 
     /// The read-back contents; valid after the submission with `record_readback` finished.
-    pub fn read(&self, near: f64) -> Result<RenderedImage> {
+    pub fn read(&self, depth_map: DepthMap) -> Result<RenderedImage> {
         let extent = self.extent();
         let rgba = self.color_readback.read()?.to_vec();
         let depth = self
@@ -484,7 +490,7 @@ impl RenderTarget {
             height: extent.height,
             rgba,
             depth,
-            near,
+            depth_map,
             debug,
         })
     }

@@ -69,6 +69,7 @@ impl UnderlayPass {
                 depth_format: DEPTH_FORMAT,
                 push_constant_size: std::mem::size_of::<UnderlayPush>() as u32,
                 specialization: &[],
+                orthographic: false,
             },
         )?;
         let layers = images

@@ -1,15 +1,99 @@
-//! The camera contract (README, "Camera"): a pinhole at `eye` looking at `target`.
+//! The camera contract (README, "Camera"): a pinhole at `eye` looking at `target`, or an
+//! orthographic camera on the plane through `eye` facing `target`.
 //!
 //! forward f = normalize(target − eye), right r = normalize(f × up), true up u = r × f.
 //! Pixel (column i, row j; row 0 at the top) shows the ray through its centre:
-//! ndc = (2(i + ½)/W − 1, 1 − 2(j + ½)/H),
-//! dir = normalize(f + ndc.x·tan(fov/2)·(W/H)·r + ndc.y·tan(fov/2)·u).
+//! ndc = (2(i + ½)/W − 1, 1 − 2(j + ½)/H), t = tan(fov/2);
+//! perspective: origin = eye, dir = normalize(f + ndc.x·t·(W/H)·r + ndc.y·t·u);
+//! orthographic: origin = eye + ndc.x·(h/2)·(W/H)·r + ndc.y·(h/2)·u, dir = f, where
+//! h = 2·|target − eye|·t is the view's height in world units: the height the perspective
+//! camera shows at the target's distance, so switching projection keeps the target's framing.
+//! Either way only points at view depth f·(p − eye) ≥ near show.
 
 use glam::{DMat3, DVec3, Mat4, Vec4};
 
 use crate::error::{Error, Result};
 
-/// A pinhole camera in world coordinates (module docs give the pixel-to-ray rule).
+/// How pixels map to rays (module docs give both rules).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Projection {
+    /// Rays from the eye, spread over the field of view.
+    #[default]
+    Perspective,
+    /// Parallel rays along the view direction from the plane through the eye; the view's
+    /// height is [`Camera::ortho_height`].
+    Orthographic,
+}
+
+impl Projection {
+    /// The name the scene JSON and the command line use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Projection::Perspective => "perspective",
+            Projection::Orthographic => "orthographic",
+        }
+    }
+}
+
+impl std::str::FromStr for Projection {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "perspective" => Ok(Projection::Perspective),
+            "orthographic" | "ortho" => Ok(Projection::Orthographic),
+            _ => Err(Error::Scene(format!(
+                "camera: unknown projection {s:?} (perspective or orthographic)"
+            ))),
+        }
+    }
+}
+
+/// How reversed-Z depth encodes the view depth z = f·(p − eye): perspective
+/// depth = near / z (infinite far plane); orthographic depth = (far − z) / (far − near), affine
+/// in z as an orthographic rasterizer interpolates it (the far plane bounds the scene). Both
+/// map near to 1 and fall with z; 0 is "nothing drawn".
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DepthMap {
+    /// depth = near / z.
+    Perspective {
+        /// Near-plane distance.
+        near: f64,
+    },
+    /// depth = (far − z) / (far − near).
+    Orthographic {
+        /// Near-plane distance from the eye's plane.
+        near: f64,
+        /// Far-plane distance (beyond everything in the scene).
+        far: f64,
+    },
+}
+
+impl DepthMap {
+    /// The near-plane distance.
+    pub fn near(&self) -> f64 {
+        match *self {
+            DepthMap::Perspective { near } | DepthMap::Orthographic { near, .. } => near,
+        }
+    }
+
+    /// Reversed-Z depth of view depth `z`.
+    pub fn depth(&self, z: f64) -> f64 {
+        match *self {
+            DepthMap::Perspective { near } => near / z,
+            DepthMap::Orthographic { near, far } => (far - z) / (far - near),
+        }
+    }
+
+    /// View depth of a stored depth; `None` for 0 (nothing drawn).
+    pub fn view_depth(&self, depth: f32) -> Option<f64> {
+        (depth > 0.0).then(|| match *self {
+            DepthMap::Perspective { near } => near / depth as f64,
+            DepthMap::Orthographic { near, far } => far - depth as f64 * (far - near),
+        })
+    }
+}
+
+/// A camera in world coordinates (module docs give the pixel-to-ray rules).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Camera {
     /// Centre of projection.
@@ -20,8 +104,11 @@ pub struct Camera {
     /// [`Camera::basis`]).
     pub up: DVec3,
     /// Vertical field of view in degrees, in (0, 180); the horizontal one follows from the
-    /// image's aspect ratio.
+    /// image's aspect ratio. Orthographic: sets the view's height with the target's distance
+    /// ([`Camera::ortho_height`]).
     pub fov_y_deg: f64,
+    /// Perspective or orthographic.
+    pub projection: Projection,
 }
 
 impl Camera {
@@ -32,6 +119,7 @@ impl Camera {
             target,
             up,
             fov_y_deg,
+            projection: Projection::Perspective,
         };
         c.validate()?;
         Ok(c)
@@ -74,6 +162,34 @@ impl Camera {
         Ok(())
     }
 
+    /// The same camera with `projection`.
+    pub fn with_projection(self, projection: Projection) -> Camera {
+        Camera { projection, ..self }
+    }
+
+    /// The orthographic view's height in world units: 2·|target − eye|·tan(fov/2).
+    pub fn ortho_height(&self) -> f64 {
+        2.0 * (self.target - self.eye).length() * (self.fov_y_deg.to_radians() * 0.5).tan()
+    }
+
+    /// Image pixels per world unit, for a length across the view at view depth `z` in an image
+    /// `height` pixels tall (orthographic: the same at every depth).
+    pub fn pixels_per_unit(&self, z: f64, height: u32) -> f64 {
+        let t = (self.fov_y_deg.to_radians() * 0.5).tan();
+        match self.projection {
+            Projection::Perspective => height as f64 * 0.5 / (t * z),
+            Projection::Orthographic => height as f64 / self.ortho_height(),
+        }
+    }
+
+    /// The depth encoding for a near plane (and, orthographic, a far plane).
+    pub fn depth_map(&self, near: f64, far: f64) -> DepthMap {
+        match self.projection {
+            Projection::Perspective => DepthMap::Perspective { near },
+            Projection::Orthographic => DepthMap::Orthographic { near, far },
+        }
+    }
+
     /// (forward, right, true up), orthonormal and right-handed.
     pub fn basis(&self) -> (DVec3, DVec3, DVec3) {
         let f = (self.target - self.eye).normalize();
@@ -82,14 +198,40 @@ impl Camera {
         (f, r, u)
     }
 
-    /// The unit ray direction through the centre of pixel (i, j) of a W×H image.
+    /// The unit ray direction through the centre of pixel (i, j) of a W×H image (from
+    /// [`Camera::ray_origin`]; orthographic: the view direction).
     pub fn ray(&self, i: f64, j: f64, width: u32, height: u32) -> DVec3 {
+        self.pixel_ray(i, j, width, height).1
+    }
+
+    /// Where the ray through pixel (i, j) starts: the eye, or (orthographic) its point on the
+    /// eye's plane.
+    pub fn ray_origin(&self, i: f64, j: f64, width: u32, height: u32) -> DVec3 {
+        self.pixel_ray(i, j, width, height).0
+    }
+
+    /// (origin, unit direction) of the ray through the centre of pixel (i, j) of a W×H image.
+    pub fn pixel_ray(&self, i: f64, j: f64, width: u32, height: u32) -> (DVec3, DVec3) {
         let (f, r, u) = self.basis();
         let (w, h) = (width as f64, height as f64);
         let ndc_x = 2.0 * (i + 0.5) / w - 1.0;
         let ndc_y = 1.0 - 2.0 * (j + 0.5) / h;
         let t = (self.fov_y_deg.to_radians() * 0.5).tan();
-        (f + ndc_x * t * (w / h) * r + ndc_y * t * u).normalize()
+        match self.projection {
+            Projection::Perspective => (
+                self.eye,
+                (f + ndc_x * t * (w / h) * r + ndc_y * t * u).normalize(),
+            ),
+            Projection::Orthographic => {
+                let half = 0.5 * self.ortho_height();
+                (self.eye + ndc_x * half * (w / h) * r + ndc_y * half * u, f)
+            }
+        }
+    }
+
+    /// The view depth f·(p − eye) of a world point.
+    pub fn view_depth(&self, p: DVec3) -> f64 {
+        (p - self.eye).dot(self.basis().0)
     }
 
     /// The same camera turned by `angle` radians about the axis `axis` through `pivot`.
@@ -100,14 +242,16 @@ impl Camera {
             target: pivot + rot * (self.target - pivot),
             up: rot * self.up,
             fov_y_deg: self.fov_y_deg,
+            projection: self.projection,
         }
     }
 
-    /// World (relative to `origin`) → Vulkan clip space, reversed-Z with an infinite far plane:
-    /// depth = near / (distance along forward). Near maps to 1, infinity to 0, so f32 depth keeps
-    /// ~7 significant digits at every distance. Clip y is negated so that row 0 is the top of the
-    /// image, as the contract says.
-    pub fn view_proj(&self, origin: DVec3, near: f64, width: u32, height: u32) -> Mat4 {
+    /// World (relative to `origin`) → Vulkan clip space, reversed-Z as `depth` says.
+    /// Perspective: an infinite far plane, depth = near / (distance along forward): near maps to
+    /// 1, infinity to 0, so f32 depth keeps ~7 significant digits at every distance.
+    /// Orthographic: clip w = 1 and depth affine from near (1) to far (0). Clip y is negated so
+    /// that row 0 is the top of the image, as the contract says.
+    pub fn view_proj(&self, origin: DVec3, depth: DepthMap, width: u32, height: u32) -> Mat4 {
         let (f, r, u) = self.basis();
         let eye = self.eye - origin;
         // View space: x = right, y = up, z = −forward (right-handed, looking down −z).
@@ -119,14 +263,29 @@ impl Camera {
         );
         let t = (self.fov_y_deg.to_radians() * 0.5).tan();
         let aspect = width as f64 / height as f64;
-        let sx = 1.0 / (t * aspect);
-        let sy = 1.0 / t;
-        let proj = glam::DMat4::from_cols(
-            glam::DVec4::new(sx, 0.0, 0.0, 0.0),
-            glam::DVec4::new(0.0, -sy, 0.0, 0.0),
-            glam::DVec4::new(0.0, 0.0, 0.0, -1.0),
-            glam::DVec4::new(0.0, 0.0, near, 0.0),
-        );
+        let proj = match depth {
+            DepthMap::Perspective { near } => {
+                let (sx, sy) = (1.0 / (t * aspect), 1.0 / t);
+                glam::DMat4::from_cols(
+                    glam::DVec4::new(sx, 0.0, 0.0, 0.0),
+                    glam::DVec4::new(0.0, -sy, 0.0, 0.0),
+                    glam::DVec4::new(0.0, 0.0, 0.0, -1.0),
+                    glam::DVec4::new(0.0, 0.0, near, 0.0),
+                )
+            }
+            DepthMap::Orthographic { near, far } => {
+                // View z is −(view depth): depth = (far + z_view) / (far − near).
+                let half = 0.5 * self.ortho_height();
+                let (sx, sy) = (1.0 / (half * aspect), 1.0 / half);
+                let span = far - near;
+                glam::DMat4::from_cols(
+                    glam::DVec4::new(sx, 0.0, 0.0, 0.0),
+                    glam::DVec4::new(0.0, -sy, 0.0, 0.0),
+                    glam::DVec4::new(0.0, 0.0, 1.0 / span, 0.0),
+                    glam::DVec4::new(0.0, 0.0, far / span, 1.0),
+                )
+            }
+        };
         (proj * view).as_mat4()
     }
 }
@@ -141,8 +300,9 @@ pub struct FrameConstants {
     pub eye_near: [f32; 4],
     /// Unit forward (view) direction.
     pub forward: [f32; 3],
-    /// Pixels per world unit at distance 1 along the view direction (H/2 / tan(fov/2)): the
-    /// level of detail by projected size divides by the distance.
+    /// Perspective: pixels per world unit at distance 1 along the view direction
+    /// (H/2 / tan(fov/2)): the level of detail by projected size divides by the distance.
+    /// Orthographic: pixels per world unit at every depth (H / [`Camera::ortho_height`]).
     pub pixels_per_unit: f32,
     /// rgb: background colour; a: 1.
     pub background: [f32; 4],
@@ -150,11 +310,12 @@ pub struct FrameConstants {
 
 impl FrameConstants {
     /// The constants of one frame of `camera`, positions relative to `origin` (the scene's
-    /// f32 origin), for an image of `size` pixels.
+    /// f32 origin), for an image of `size` pixels with depth encoded as `depth` says (its kind
+    /// matching the camera's projection).
     pub fn new(
         camera: &Camera,
         origin: DVec3,
-        near: f64,
+        depth: DepthMap,
         size: (u32, u32),
         background: [f32; 3],
     ) -> Self {
@@ -162,12 +323,11 @@ impl FrameConstants {
         let eye = (camera.eye - origin).as_vec3();
         FrameConstants {
             view_proj: camera
-                .view_proj(origin, near, size.0, size.1)
+                .view_proj(origin, depth, size.0, size.1)
                 .to_cols_array_2d(),
-            eye_near: Vec4::new(eye.x, eye.y, eye.z, near as f32).to_array(),
+            eye_near: Vec4::new(eye.x, eye.y, eye.z, depth.near() as f32).to_array(),
             forward: [f.x as f32, f.y as f32, f.z as f32],
-            pixels_per_unit: (size.1 as f64 * 0.5 / (camera.fov_y_deg.to_radians() * 0.5).tan())
-                as f32,
+            pixels_per_unit: camera.pixels_per_unit(1.0, size.1) as f32,
             background: [background[0], background[1], background[2], 1.0],
         }
     }
@@ -213,7 +373,8 @@ mod tests {
             48.0,
         )
         .unwrap();
-        let k = FrameConstants::new(&c, DVec3::new(1., 1., 1.), 0.05, (500, 300), [0.; 3]);
+        let depth = DepthMap::Perspective { near: 0.05 };
+        let k = FrameConstants::new(&c, DVec3::new(1., 1., 1.), depth, (500, 300), [0.; 3]);
         let row3 = Mat4::from_cols_array_2d(&k.view_proj).row(3);
         assert_eq!(
             row3.truncate().to_array(),
@@ -231,7 +392,9 @@ mod tests {
         )
         .unwrap();
         let (w, h) = (320u32, 200u32);
-        let m = c.view_proj(DVec3::ZERO, 0.01, w, h).as_dmat4();
+        let m = c
+            .view_proj(DVec3::ZERO, DepthMap::Perspective { near: 0.01 }, w, h)
+            .as_dmat4();
         for &(i, j) in &[(0.0, 0.0), (319.0, 199.0), (100.0, 37.0)] {
             let p = c.eye + 5.0 * c.ray(i, j, w, h);
             let clip = m * p.extend(1.0);
@@ -244,6 +407,49 @@ mod tests {
             let z = (p - c.eye).dot(f);
             assert!((ndc.z - 0.01 / z).abs() < 1e-9);
         }
+    }
+
+    /// The orthographic matrix puts each pixel's ray (origin on the eye's plane, direction f)
+    /// on that pixel at every depth, with depth (far − z)/(far − near).
+    #[test]
+    fn orthographic_projection_matches_the_ray_contract() {
+        let c = Camera::new(
+            DVec3::new(1., 2., 9.),
+            DVec3::new(0.5, -0.2, 0.),
+            DVec3::new(0.1, 1., 0.),
+            35.0,
+        )
+        .unwrap()
+        .with_projection(Projection::Orthographic);
+        let (w, h) = (320u32, 200u32);
+        let map = c.depth_map(0.01, 40.0);
+        let m = c.view_proj(DVec3::ZERO, map, w, h).as_dmat4();
+        let (f, r, u) = c.basis();
+        for &(i, j) in &[(0.0, 0.0), (319.0, 199.0), (100.0, 37.0)] {
+            let (o, d) = c.pixel_ray(i, j, w, h);
+            assert!((d - f).length() < 1e-15);
+            assert!((o - c.eye).dot(f).abs() < 1e-12);
+            for z in [0.5, 5.0, 30.0] {
+                let clip = m * (o + z * d).extend(1.0);
+                assert_eq!(clip.w, 1.0);
+                let px = (clip.x + 1.0) * 0.5 * w as f64 - 0.5;
+                let py = (clip.y + 1.0) * 0.5 * h as f64 - 0.5;
+                assert!((px - i).abs() < 1e-3 && (py - j).abs() < 1e-3, "{px} {py}");
+                assert!((clip.z - map.depth(z)).abs() < 1e-6);
+                assert!((map.view_depth(clip.z as f32).unwrap() - z).abs() < 1e-4 * 40.0);
+            }
+        }
+        // The view's height: the corner rays span it, and the target's framing is the
+        // perspective camera's.
+        let top = c.ray_origin(0.0, -0.5, w, h);
+        let bottom = c.ray_origin(0.0, h as f64 - 0.5, w, h);
+        assert!(((top - bottom).dot(u) - c.ortho_height()).abs() < 1e-9);
+        assert!((top - bottom).dot(r).abs() < 1e-9);
+        let dist = (c.target - c.eye).length();
+        let persp = c.with_projection(Projection::Perspective);
+        assert!((persp.pixels_per_unit(dist, h) - c.pixels_per_unit(1.0, h)).abs() < 1e-9);
+        assert_eq!(map.depth(0.01), 1.0);
+        assert_eq!(map.depth(40.0), 0.0);
     }
 
     #[test]

@@ -16,7 +16,7 @@ use std::path::Path;
 use glam::{DVec3, Vec3};
 use serde::Deserialize;
 
-pub use camera::{Camera, FrameConstants};
+pub use camera::{Camera, DepthMap, FrameConstants, Projection};
 pub use cone::{Cone, ConeInstance, CONE_INSTANCE_BYTES};
 pub use field::{FieldReport, FieldStats, TensorFieldSpec};
 pub use glyph::{Ellipsoid, EllipsoidInstance, ELLIPSOID_INSTANCE_BYTES};
@@ -53,6 +53,8 @@ struct CameraFile {
     view: Option<AnatomicalView>,
     #[serde(default)]
     radiological: bool,
+    /// "perspective" (default) or "orthographic".
+    projection: Option<String>,
 }
 
 fn default_up() -> [f64; 3] {
@@ -157,6 +159,12 @@ impl Scene {
             };
             Error::Scene(format!("invalid scene JSON: {e}{hint}"))
         })?;
+        let projection = file
+            .camera
+            .as_ref()
+            .and_then(|c| c.projection.as_deref())
+            .map(str::parse::<Projection>)
+            .transpose()?;
         let (camera, view) = match file.camera {
             None => (None, None),
             Some(c) => match (c.eye, c.target, c.view) {
@@ -312,7 +320,17 @@ impl Scene {
             }
             scene.set_view(view, radiological, fov);
         }
+        if let Some(p) = projection {
+            scene.set_projection(p);
+        }
         Ok(scene)
+    }
+
+    /// Draws with `projection` (keeping the camera's framing: the orthographic view shows at
+    /// the target what the perspective one does); a scene without a camera gets its default
+    /// one with it.
+    pub fn set_projection(&mut self, projection: Projection) {
+        self.camera = Some(self.camera_or_default().with_projection(projection));
     }
 
     /// Replaces the camera by `view`'s ([`AnatomicalView::camera`]), framed to the scene's
@@ -446,6 +464,7 @@ impl Scene {
                 target: c,
                 up: DVec3::Y,
                 fov_y_deg: fov,
+                projection: Projection::Perspective,
             }
         })
     }
@@ -503,5 +522,32 @@ mod tests {
             r#"{"glyphs": [{"type": "ellipsoid", "center": [NaN,0,0], "axes": [[1,0,0],[0,1,0],[0,0,1]], "radii": [1,1,1]}]}"#,
         );
         assert!(e.contains("NaN"), "{e}");
+    }
+
+    /// `"projection"` with eye/target, with a view, and a wrong name refused by name.
+    #[test]
+    fn camera_projection() {
+        let s = Scene::from_json(&ONE.replace(
+            r#""fov_y_deg": 40"#,
+            r#""fov_y_deg": 40, "projection": "orthographic""#,
+        ))
+        .unwrap();
+        let c = s.camera.unwrap();
+        assert_eq!(c.projection, Projection::Orthographic);
+        assert_eq!(c.eye, DVec3::new(0.0, 0.0, 12.0));
+        assert_eq!(
+            Scene::from_json(ONE).unwrap().camera.unwrap().projection,
+            Projection::Perspective
+        );
+        let v = Scene::from_json(
+            r#"{"camera": {"view": "coronal", "projection": "orthographic"}, "glyphs": [
+                {"type": "tensor_grid", "count": 8, "seed": 7, "spacing": 1.0}]}"#,
+        )
+        .unwrap();
+        let c = v.camera.unwrap();
+        assert_eq!(c.projection, Projection::Orthographic);
+        assert!((c.basis().0 - DVec3::Y).length() < 1e-12);
+        let e = err(&ONE.replace(r#""fov_y_deg": 40"#, r#""projection": "fisheye""#));
+        assert!(e.contains("projection") && e.contains("fisheye"), "{e}");
     }
 }

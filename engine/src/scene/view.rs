@@ -15,7 +15,7 @@ use std::str::FromStr;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::Camera;
+use super::{Camera, Projection};
 
 /// Vertical field of view of a view's camera unless told otherwise (`--view`, a scene's
 /// `"view"` without `fov_y_deg`): narrow, so a slice is seen nearly straight on everywhere.
@@ -69,6 +69,7 @@ impl AnatomicalView {
             target: center,
             up,
             fov_y_deg,
+            projection: Projection::Perspective,
         }
     }
 }

@@ -17,18 +17,32 @@ pub enum SpecValue {
     F32(f32),
 }
 
-/// The bytes and map entries of specialisation constants: constant `i` at offset 4·i.
-fn specialization_data(values: &[SpecValue]) -> (Vec<u8>, Vec<vk::SpecializationMapEntry>) {
+/// The `constant_id` of ORTHOGRAPHIC (`shaders/common/config.glsl`), which every glyph shader
+/// sees: 1 for an orthographic camera, 0 for a perspective one. Apart from the positional
+/// constants so that no shader's own list has to make room for it.
+pub const ORTHOGRAPHIC_CONSTANT_ID: u32 = 100;
+
+/// The bytes and map entries of specialisation constants: constant `i` at offset 4·i, then
+/// ORTHOGRAPHIC (an entry for an id a shader does not declare is ignored).
+fn specialization_data(
+    values: &[SpecValue],
+    orthographic: bool,
+) -> (Vec<u8>, Vec<vk::SpecializationMapEntry>) {
     let data = values
         .iter()
+        .chain(&[SpecValue::U32(orthographic as u32)])
         .flat_map(|v| match v {
             SpecValue::U32(u) => u.to_ne_bytes(),
             SpecValue::F32(f) => f.to_ne_bytes(),
         })
         .collect();
-    let entries = (0..values.len())
+    let entries = (0..=values.len())
         .map(|i| vk::SpecializationMapEntry {
-            constant_id: i as u32,
+            constant_id: if i < values.len() {
+                i as u32
+            } else {
+                ORTHOGRAPHIC_CONSTANT_ID
+            },
             offset: (i * 4) as u32,
             size: 4,
         })
@@ -65,6 +79,8 @@ pub struct GraphicsPipelineDesc<'a> {
     pub push_constant_size: u32,
     /// Constant `i` gets `constant_id = i`.
     pub specialization: &'a [SpecValue],
+    /// ORTHOGRAPHIC ([`ORTHOGRAPHIC_CONSTANT_ID`]): built for an orthographic camera.
+    pub orthographic: bool,
 }
 
 /// A pipeline and its layout (one push-constant range), destroyed together.
@@ -112,7 +128,7 @@ impl Pipeline {
             desc.push_constant_size,
         )?;
 
-        let (spec_data, spec_entries) = specialization_data(desc.specialization);
+        let (spec_data, spec_entries) = specialization_data(desc.specialization, desc.orthographic);
         let spec = vk::SpecializationInfo::default()
             .map_entries(&spec_entries)
             .data(&spec_data);
@@ -189,7 +205,7 @@ impl Pipeline {
 
 impl Pipeline {
     /// A compute pipeline: one shader, push constants for the compute stage, specialisation
-    /// constants `i` → `constant_id = i`.
+    /// constants `i` → `constant_id = i`, and ORTHOGRAPHIC.
     pub fn compute(
         ctx: &Arc<Context>,
         name: &str,
@@ -197,11 +213,12 @@ impl Pipeline {
         defines: &[(&str, &str)],
         push_constant_size: u32,
         specialization: &[SpecValue],
+        orthographic: bool,
     ) -> Result<Self> {
         let cs = ShaderModule::new(ctx, shader, defines)?;
         let mut pipeline =
             Pipeline::with_layout(ctx, name, vk::ShaderStageFlags::COMPUTE, push_constant_size)?;
-        let (spec_data, spec_entries) = specialization_data(specialization);
+        let (spec_data, spec_entries) = specialization_data(specialization, orthographic);
         let spec = vk::SpecializationInfo::default()
             .map_entries(&spec_entries)
             .data(&spec_data);
