@@ -144,6 +144,20 @@ fn coverage_iou(a: &Png, b: &Png) -> f64 {
     both as f64 / either as f64
 }
 
+/// Removes the `s` key's screenshots (`glyphmarch-view-NNN.png`) an earlier run left in `dir`,
+/// so that the run's own are the ones read.
+fn remove_screenshots(dir: &Path) {
+    for old in std::fs::read_dir(dir).unwrap().flatten() {
+        if old
+            .file_name()
+            .to_string_lossy()
+            .starts_with("glyphmarch-view-")
+        {
+            std::fs::remove_file(old.path()).unwrap();
+        }
+    }
+}
+
 /// The headless `glyphmarch render` of the same scene and camera.
 fn headless(scene: &Path, method: &str, size: &str, out: &Path) -> Png {
     let mut cmd = bin();
@@ -442,15 +456,7 @@ fn keys_switch_methods_and_build_each_pipeline_once() {
                "radii": [1.2, 0.6, 0.3]}]}"#,
     )
     .unwrap();
-    for old in std::fs::read_dir(&dir).unwrap().flatten() {
-        if old
-            .file_name()
-            .to_string_lossy()
-            .starts_with("glyphmarch-view-")
-        {
-            std::fs::remove_file(old.path()).unwrap();
-        }
-    }
+    remove_screenshots(&dir);
     let mut cmd = x.command();
     cmd.current_dir(&dir)
         .arg("view")
@@ -506,15 +512,7 @@ fn keys_switch_projection_and_letters() {
     let x = Xvfb::start();
     let dir = output_dir("viewer/projection");
     let scene = grid_scene(&dir);
-    for old in std::fs::read_dir(&dir).unwrap().flatten() {
-        if old
-            .file_name()
-            .to_string_lossy()
-            .starts_with("glyphmarch-view-")
-        {
-            std::fs::remove_file(old.path()).unwrap();
-        }
-    }
+    remove_screenshots(&dir);
     let mut cmd = x.command();
     cmd.current_dir(&dir)
         .arg("view")
