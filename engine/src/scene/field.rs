@@ -379,6 +379,9 @@ pub enum AffineSource {
     Mrtrix,
     /// A NRRD image's `space directions` and `space origin` (turned into RAS).
     Nrrd,
+    /// Given with arrays held in memory ([`Volume::from_array`]: the Python package), or the
+    /// identity when none was given.
+    Array,
 }
 
 /// world = linear · [i, j, k] + offset.
@@ -393,6 +396,46 @@ pub struct Affine {
 }
 
 impl Affine {
+    /// The identity: voxel indices are world coordinates (arrays given without an affine).
+    pub const IDENTITY: Affine = Affine {
+        linear: DMat3::IDENTITY,
+        offset: DVec3::ZERO,
+        source: AffineSource::Array,
+    };
+
+    /// A voxel-to-world transform written as a row-major 4×4 matrix (nibabel's and DIPY's
+    /// `affine`), for arrays held in memory: every entry finite, the last row [0, 0, 0, 1], the
+    /// 3×3 part invertible. `Err` says which of these fails.
+    pub fn from_rows(rows: [[f64; 4]; 4]) -> std::result::Result<Affine, String> {
+        for (r, row) in rows.iter().enumerate() {
+            if let Some(c) = row.iter().position(|x| !x.is_finite()) {
+                return Err(format!(
+                    "entry [{r}, {c}] is {}; every entry must be finite",
+                    row[c]
+                ));
+            }
+        }
+        if rows[3] != [0.0, 0.0, 0.0, 1.0] {
+            return Err(format!(
+                "the last row is {:?}; a voxel-to-world transform's is [0, 0, 0, 1]",
+                rows[3]
+            ));
+        }
+        let col = |c: usize| DVec3::new(rows[0][c], rows[1][c], rows[2][c]);
+        let affine = Affine {
+            linear: DMat3::from_cols(col(0), col(1), col(2)),
+            offset: col(3),
+            source: AffineSource::Array,
+        };
+        let det = affine.linear.determinant();
+        if !(det.is_finite() && det != 0.0) {
+            return Err(format!(
+                "{rows:?} is singular (the determinant of its 3×3 part is {det})"
+            ));
+        }
+        Ok(affine)
+    }
+
     /// World position of voxel index `ijk` (fractional indices allowed).
     pub fn apply(&self, ijk: DVec3) -> DVec3 {
         self.linear * ijk + self.offset
@@ -452,6 +495,58 @@ pub struct Volume {
     pub affine: Affine,
     /// The header's intent_code (1005: symmetric matrix).
     pub intent_code: i16,
+}
+
+impl Volume {
+    /// An image held in memory instead of read from a file (the Python package's numpy arrays):
+    /// `data` in the files' order, the first index fastest, with sizes `dims` — trailing 1s
+    /// beyond the third dropped, as the readers drop them, so the same shape checks and messages
+    /// apply. `name` stands for the file in messages and reports. `affine`: `None` is the
+    /// identity (voxel indices are world coordinates).
+    pub fn from_array(
+        name: impl Into<PathBuf>,
+        dims: &[usize],
+        data: Vec<f64>,
+        affine: Option<Affine>,
+    ) -> Result<Volume> {
+        let path = name.into();
+        if dims.is_empty() || dims.contains(&0) {
+            return Err(Error::input(
+                &path,
+                format!("shape {} holds no voxels", shape(dims)),
+            ));
+        }
+        let values = dims
+            .iter()
+            .try_fold(1u64, |acc, &d| acc.checked_mul(d as u64))
+            .filter(|&v| v <= MAX_NIFTI_VALUES)
+            .ok_or_else(|| {
+                Error::input(
+                    &path,
+                    format!(
+                        "shape {} holds more than {MAX_NIFTI_VALUES} values",
+                        shape(dims)
+                    ),
+                )
+            })?;
+        if values != data.len() as u64 {
+            return Err(Error::input(
+                &path,
+                format!("{} values do not fill shape {}", data.len(), shape(dims)),
+            ));
+        }
+        let mut dims = dims.to_vec();
+        while dims.len() > 3 && dims.last() == Some(&1) {
+            dims.pop();
+        }
+        Ok(Volume {
+            path,
+            dims,
+            data,
+            affine: affine.unwrap_or(Affine::IDENTITY),
+            intent_code: 0,
+        })
+    }
 }
 
 fn nifti_err(path: &Path, e: nifti::NiftiError) -> Error {
@@ -1115,9 +1210,9 @@ fn voxel_shape(
 /// Relative paths resolve against `base_dir`. `what` names the entry in errors.
 ///
 /// The steps, in the order their errors can occur: the entry's numbers and colours
-/// (`validate_options`), the images (`read_volumes`), the cone colour, the selection and the
-/// voxel-to-world geometry (`placement`), the per-voxel loop (`voxel_glyphs`), the report
-/// (`field_report`).
+/// (`validate_options`), the images (`read_volumes`), then [`field_glyphs`]: the cone colour,
+/// the selection and the voxel-to-world geometry (`placement`), the per-voxel loop
+/// (`voxel_glyphs`), the underlay, the report (`field_report`).
 pub fn load(
     spec: &TensorFieldSpec,
     base_dir: &Path,
@@ -1125,14 +1220,119 @@ pub fn load(
 ) -> Result<(Vec<Ellipsoid>, Vec<Cone>, FieldReport)> {
     let options = validate_options(spec, what)?;
     let volumes = read_volumes(spec, base_dir, what)?;
+    field_glyphs(spec, &options, volumes, what, |placement| {
+        read_underlay(spec, base_dir, placement, what)
+    })
+}
+
+/// The tensor data of a field held in memory: what the entry's `evals`/`evecs` or `tensor`
+/// files would hold, as [`Volume`]s ([`Volume::from_array`]).
+#[derive(Debug, Clone)]
+pub enum TensorArrays {
+    /// (X, Y, Z, 3) eigenvalues and (X, Y, Z, 3, 3) eigenvectors in columns
+    /// (`evecs[i, j, k, :, n]` belongs to `evals[i, j, k, n]`, DIPY's layout).
+    Eigen {
+        /// The eigenvalues.
+        evals: Volume,
+        /// The eigenvectors.
+        evecs: Volume,
+    },
+    /// (X, Y, Z, 6) components in the entry's `order`, or (X, Y, Z, 1, 6) in DIPY's order
+    /// unless told otherwise: a NIfTI tensor image's rules.
+    Tensor {
+        /// The components.
+        tensor: Volume,
+    },
+}
+
+/// A tensor field held in memory (the Python package): the images a `tensor_field` entry's
+/// files would give, for [`load_arrays`].
+#[derive(Debug, Clone)]
+pub struct FieldArrays {
+    /// The tensor data.
+    pub data: TensorArrays,
+    /// A 3-D mask on the same grid (0 or not finite: skipped).
+    pub mask: Option<Volume>,
+    /// Cone half-angles in degrees on the same grid (`fit`'s `cone_deg`).
+    pub cones: Option<Volume>,
+    /// A scalar 3-D image drawn under the slice (needs the entry's `slice`).
+    pub underlay: Option<Volume>,
+}
+
+/// [`load`] for a field held in memory: the same checks of the entry and of each image's shape,
+/// the same placement, per-voxel policy and report, with `arrays` in place of the files (so
+/// `spec` must name none). `what` names the field in errors.
+pub fn load_arrays(
+    spec: &TensorFieldSpec,
+    arrays: FieldArrays,
+    what: &str,
+) -> Result<(Vec<Ellipsoid>, Vec<Cone>, FieldReport)> {
+    let options = validate_options(spec, what)?;
+    let files = [
+        &spec.evals,
+        &spec.evecs,
+        &spec.tensor,
+        &spec.dtifit,
+        &spec.mask,
+        &spec.cones,
+        &spec.underlay,
+    ];
+    if let Some(file) = files.into_iter().flatten().next() {
+        return Err(Error::Scene(format!(
+            "{what}: the field is given as arrays; the entry must not name files too ({})",
+            file.display()
+        )));
+    }
+    let FieldArrays {
+        data,
+        mask,
+        cones,
+        underlay,
+    } = arrays;
+    let source = match data {
+        TensorArrays::Eigen { evals, evecs } => eigen_source(spec, evals, evecs, what)?,
+        TensorArrays::Tensor { tensor } => nifti_like_tensor(spec, tensor)?,
+    };
+    let mask = mask.map(|m| check_mask(m, source.primary())).transpose()?;
+    let cone_angles = cones
+        .map(|c| check_cone_angles(c, source.primary()))
+        .transpose()?;
+    let volumes = FieldVolumes {
+        source,
+        extra_files: Vec::new(),
+        mask,
+        cone_angles,
+    };
+    field_glyphs(spec, &options, volumes, what, |placement| {
+        let Some(slice) = underlay_slice(spec, underlay.is_some(), what)? else {
+            return Ok(None);
+        };
+        let Some(volume) = underlay else {
+            return Ok(None);
+        };
+        let image = resample_underlay(spec, placement, slice, &volume)?;
+        Ok(Some((volume.path, image)))
+    })
+}
+
+/// What [`load`] and [`load_arrays`] share once the images are in memory: the cone colour,
+/// the selection and geometry (`placement`), the per-voxel loop (`voxel_glyphs`), the
+/// underlay (`underlay`, resampled onto the placement's slice) and the report.
+fn field_glyphs(
+    spec: &TensorFieldSpec,
+    options: &FieldOptions,
+    volumes: FieldVolumes,
+    what: &str,
+    underlay: impl FnOnce(&Placement) -> Result<Option<(PathBuf, super::underlay::UnderlayImage)>>,
+) -> Result<(Vec<Ellipsoid>, Vec<Cone>, FieldReport)> {
     let cone_color = spec
         .cone_color
         .map(|c| rgb(c, &format!("{what}: cone_color")))
         .transpose()?;
     let placement = placement(spec, &volumes.source, what)?;
     let (glyphs, cones, stats) =
-        voxel_glyphs(spec, &options, &volumes, &placement, cone_color, what)?;
-    let underlay = read_underlay(spec, base_dir, &placement, what)?;
+        voxel_glyphs(spec, options, &volumes, &placement, cone_color, what)?;
+    let underlay = underlay(&placement)?;
     let mut report = field_report(what, volumes, &placement, stats);
     if let Some((path, image)) = underlay {
         report.files.push(path);
@@ -1141,25 +1341,37 @@ pub fn load(
     Ok((glyphs, cones, report))
 }
 
-/// The entry's underlay, resampled onto its slice ([`super::underlay::resample`]).
-fn read_underlay(
-    spec: &TensorFieldSpec,
-    base_dir: &Path,
-    placement: &Placement,
-    what: &str,
-) -> Result<Option<(PathBuf, super::underlay::UnderlayImage)>> {
-    let Some(path) = &spec.underlay else {
+/// The slice an underlay is drawn on, once the entry is known to have one (`given`); an
+/// underlay window without an underlay, or an underlay without a slice, is an error.
+fn underlay_slice(spec: &TensorFieldSpec, given: bool, what: &str) -> Result<Option<SliceSpec>> {
+    if !given {
         if spec.underlay_window.is_some() {
             return Err(Error::Scene(format!(
                 "{what}: underlay_window without an underlay"
             )));
         }
         return Ok(None);
-    };
-    let Some(slice) = spec.slice else {
-        return Err(Error::Scene(format!(
+    }
+    match spec.slice {
+        Some(slice) => Ok(Some(slice)),
+        None => Err(Error::Scene(format!(
             "{what}: an underlay is drawn on the slice's plane: give slice too"
-        )));
+        ))),
+    }
+}
+
+/// The entry's underlay file, resampled onto its slice ([`super::underlay::resample`]).
+fn read_underlay(
+    spec: &TensorFieldSpec,
+    base_dir: &Path,
+    placement: &Placement,
+    what: &str,
+) -> Result<Option<(PathBuf, super::underlay::UnderlayImage)>> {
+    let Some(slice) = underlay_slice(spec, spec.underlay.is_some(), what)? else {
+        return Ok(None);
+    };
+    let Some(path) = &spec.underlay else {
+        return Ok(None);
     };
     let path = if path.is_absolute() {
         path.clone()
@@ -1167,15 +1379,25 @@ fn read_underlay(
         base_dir.join(path)
     };
     let volume = read_volume(&path)?;
-    let image = super::underlay::resample(
+    let image = resample_underlay(spec, placement, slice, &volume)?;
+    Ok(Some((path, image)))
+}
+
+/// `volume` resampled onto the plane of `slice` with the entry's window.
+fn resample_underlay(
+    spec: &TensorFieldSpec,
+    placement: &Placement,
+    slice: SliceSpec,
+    volume: &Volume,
+) -> Result<super::underlay::UnderlayImage> {
+    super::underlay::resample(
         &placement.affine,
         placement.dims,
         slice.axis.index(),
         slice.index,
-        &volume,
+        volume,
         spec.underlay_window,
-    )?;
-    Ok(Some((path, image)))
+    )
 }
 
 /// An entry's numbers and colours as the per-voxel loop uses them, checked.
@@ -1277,26 +1499,11 @@ fn read_volumes(spec: &TensorFieldSpec, base_dir: &Path, what: &str) -> Result<F
             )))
         }
     };
-    let primary = source.primary();
-    let dims = [primary.dims[0], primary.dims[1], primary.dims[2]];
-    let mask = match &spec.mask {
-        Some(m) => {
-            let mask = read_volume(&resolve(m))?;
-            if mask.dims.len() != 3 || mask.dims[..] != dims[..] {
-                return Err(Error::input(
-                    &mask.path,
-                    format!(
-                        "mask must be 3-D {} like the tensor data ({}); this image is {}",
-                        shape(&dims),
-                        primary.path.display(),
-                        shape(&mask.dims)
-                    ),
-                ));
-            }
-            Some(mask)
-        }
-        None => None,
-    };
+    let mask = spec
+        .mask
+        .as_ref()
+        .map(|m| check_mask(read_volume(&resolve(m))?, source.primary()))
+        .transpose()?;
     let mask = match (mask, confidence) {
         (m, None) => m,
         (None, c) => c,
@@ -1308,29 +1515,48 @@ fn read_volumes(spec: &TensorFieldSpec, base_dir: &Path, what: &str) -> Result<F
             Some(m)
         }
     };
-    let cone_angles = match &spec.cones {
-        Some(c) => {
-            let cones = read_volume(&resolve(c))?;
-            if cones.dims.len() != 3 || cones.dims[..] != dims[..] {
-                return Err(Error::input(
-                    &cones.path,
-                    format!(
-                        "cone angles must be 3-D {} like the tensor data; this image is {}",
-                        shape(&dims),
-                        shape(&cones.dims)
-                    ),
-                ));
-            }
-            Some(cones)
-        }
-        None => None,
-    };
+    let cone_angles = spec
+        .cones
+        .as_ref()
+        .map(|c| check_cone_angles(read_volume(&resolve(c))?, source.primary()))
+        .transpose()?;
     Ok(FieldVolumes {
         source,
         extra_files,
         mask,
         cone_angles,
     })
+}
+
+/// A mask must be 3-D on the grid of the tensor data (`primary`).
+fn check_mask(mask: Volume, primary: &Volume) -> Result<Volume> {
+    if mask.dims.len() != 3 || mask.dims[..] != primary.dims[..3] {
+        return Err(Error::input(
+            &mask.path,
+            format!(
+                "mask must be 3-D {} like the tensor data ({}); this image is {}",
+                shape(&primary.dims[..3]),
+                primary.path.display(),
+                shape(&mask.dims)
+            ),
+        ));
+    }
+    Ok(mask)
+}
+
+/// Cone angles must be 3-D on the grid of the tensor data (`primary`).
+fn check_cone_angles(cones: Volume, primary: &Volume) -> Result<Volume> {
+    if cones.dims.len() != 3 || cones.dims[..] != primary.dims[..3] {
+        return Err(Error::input(
+            &cones.path,
+            format!(
+                "cone angles must be 3-D {} like the tensor data; this image is {}",
+                shape(&primary.dims[..3]),
+                shape(&cones.dims)
+            ),
+        ));
+    }
+    Ok(cones)
 }
 
 /// Reads an evals/evecs pair: (X, Y, Z, 3) eigenvalues and (X, Y, Z, 3, 3) eigenvectors on
@@ -1341,20 +1567,36 @@ fn read_eigen_source(
     evecs: &Path,
     what: &str,
 ) -> Result<Source> {
-    if spec.order.is_some() {
-        return Err(Error::Scene(format!(
+    refuse_order(spec, what)?;
+    eigen_source(spec, read_volume(evals)?, read_volume(evecs)?, what)
+}
+
+/// `order` belongs to a tensor image: an error beside evals/evecs.
+fn refuse_order(spec: &TensorFieldSpec, what: &str) -> Result<()> {
+    match spec.order {
+        Some(_) => Err(Error::Scene(format!(
             "{what}: order applies to tensor, not to evals/evecs"
-        )));
+        ))),
+        None => Ok(()),
     }
-    let evals = read_volume(evals)?;
-    let evecs = read_volume(evecs)?;
+}
+
+/// An evals/evecs pair checked: (X, Y, Z, 3) eigenvalues and (X, Y, Z, 3, 3) eigenvectors on
+/// the same grid, the eigenvectors' frame decided by their format.
+fn eigen_source(
+    spec: &TensorFieldSpec,
+    evals: Volume,
+    evecs: Volume,
+    what: &str,
+) -> Result<Source> {
+    refuse_order(spec, what)?;
     if evals.dims.len() != 4 || evals.dims[3] != 3 {
         return Err(Error::input(
             &evals.path,
             format!(
                 "evals must be 4-D (X, Y, Z, 3); this image is {}{}",
                 shape(&evals.dims),
-                hint_2d(&evals.dims)
+                hint_2d(&evals)
             ),
         ));
     }
@@ -1365,7 +1607,7 @@ fn read_eigen_source(
                 "evecs must be 5-D (X, Y, Z, 3, 3), eigenvectors in columns; this image \
                  is {}{}",
                 shape(&evecs.dims),
-                hint_2d(&evecs.dims)
+                hint_2d(&evecs)
             ),
         ));
     }
@@ -1550,7 +1792,7 @@ fn nifti_like_tensor(spec: &TensorFieldSpec, tensor: Volume) -> Result<Source> {
             format!(
                 "tensor must be 4-D (X, Y, Z, 6) or 5-D (X, Y, Z, 1, 6); this image is {}{}",
                 shape(d),
-                hint_2d(d)
+                hint_2d(&tensor)
             ),
         ));
     }
@@ -1906,8 +2148,23 @@ fn order_warning(tensor: &Volume, order: TensorOrder) -> Option<String> {
 }
 
 /// What a wrongly shaped image probably is: one eigenvalue or eigenvector of FSL's `dtifit`
-/// (3-D `_L1`, (X, Y, Z, 3) `_V1`), or a 2-D slice.
-fn hint_2d(dims: &[usize]) -> &'static str {
+/// (3-D `_L1`, (X, Y, Z, 3) `_V1`), or a 2-D slice; for an array held in memory, the same
+/// said in terms of arrays.
+fn hint_2d(volume: &Volume) -> &'static str {
+    let dims = &volume.dims[..];
+    if volume.affine.source == AffineSource::Array {
+        return match dims.len() {
+            3 if dims[2] > 1 => {
+                " — one value per voxel? stack the three eigenvalues on a last axis of 3"
+            }
+            0..=3 => " — a 2-D slice? give it as (X, Y, 1, …)",
+            4 if dims[3] == 3 => {
+                " — one vector per voxel? stack the three eigenvectors as columns, \
+                 evecs[..., :, j] the j-th"
+            }
+            _ => "",
+        };
+    }
     match dims.len() {
         3 if dims[2] > 1 => {
             " — one eigenvalue per voxel, like FSL dtifit's PREFIX_L1? give \"dtifit\": PREFIX \
@@ -2078,6 +2335,152 @@ mod tests {
             .unwrap_err()
             .contains("dipy, fsl, mrtrix"));
         assert!("q:1".parse::<SliceSpec>().is_err());
+    }
+
+    /// A small field written as NIfTI files and given as arrays loads into the same glyphs,
+    /// cones, counts, geometry and underlay (the arrays' entry point is the files' code).
+    #[test]
+    fn arrays_load_as_files_do() {
+        use crate::fit::volume::{write_f32, NiftiHeader};
+        let dir = std::env::temp_dir().join(format!("glyphmarch-arrays-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // A turn and a flip, 2 × 2 × 2.5 voxels: every entry exact in f32 (the sform's type).
+        let header = NiftiHeader {
+            sform_code: 1,
+            srow_x: [0.0, -2.0, 0.0, 10.0],
+            srow_y: [-2.0, 0.0, 0.0, -4.0],
+            srow_z: [0.0, 0.0, 2.5, 3.0],
+            pixdim: [1.0, 2.0, 2.0, 2.5, 1.0, 1.0, 1.0, 1.0],
+            ..Default::default()
+        };
+        let dims = [3usize, 2, 2];
+        let n = 12;
+        // Voxel v: a rotation about z by v·20°, eigenvalues varying with v; voxel 0 background,
+        // voxel 1 with a negative eigenvalue, voxel 2 with a NaN.
+        let mut evals = vec![0f32; n * 3];
+        let mut evecs = vec![0f32; n * 9];
+        for v in 0..n {
+            let l = [1.5e-3 + v as f32 * 1e-4, 4e-4, 2e-4];
+            for c in 0..3 {
+                evals[v + n * c] = l[c];
+            }
+            let (s, c) = (v as f32 * 0.35).sin_cos();
+            let e = [[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]];
+            for (b, vector) in e.iter().enumerate() {
+                for (a, x) in vector.iter().enumerate() {
+                    evecs[v + n * (a + 3 * b)] = *x;
+                }
+            }
+        }
+        for c in 0..3 {
+            evals[n * c] = 0.0;
+        }
+        evals[1 + n * 2] = -1e-4;
+        evals[2] = f32::NAN;
+        let cones: Vec<f32> = (0..n).map(|v| v as f32 * 7.0 - 2.0).collect();
+        let underlay: Vec<f32> = (0..n).map(|v| v as f32).collect();
+        let path = |name: &str| dir.join(format!("{name}.nii"));
+        write_f32(&path("evals"), &header, &[3, 2, 2, 3], &evals, "t").unwrap();
+        write_f32(&path("evecs"), &header, &[3, 2, 2, 3, 3], &evecs, "t").unwrap();
+        write_f32(&path("cones"), &header, &dims, &cones, "t").unwrap();
+        write_f32(&path("underlay"), &header, &dims, &underlay, "t").unwrap();
+        let options = TensorFieldSpec {
+            slice: Some(SliceSpec {
+                axis: Axis::Z,
+                index: 1,
+            }),
+            negative: NegativePolicy::Abs,
+            ..TensorFieldSpec::default()
+        };
+        let files = TensorFieldSpec {
+            evals: Some(path("evals")),
+            evecs: Some(path("evecs")),
+            cones: Some(path("cones")),
+            underlay: Some(path("underlay")),
+            ..options.clone()
+        };
+        let from_files = load(&files, Path::new(""), "files").unwrap();
+        let affine = Affine::from_rows(header_affine(&header).rows()).unwrap();
+        let volume = |name: &str, shape: &[usize], data: &[f32]| {
+            let data = data.iter().map(|&x| f64::from(x)).collect();
+            Volume::from_array(name, shape, data, Some(affine)).unwrap()
+        };
+        let arrays = FieldArrays {
+            data: TensorArrays::Eigen {
+                evals: volume("evals", &[3, 2, 2, 3], &evals),
+                evecs: volume("evecs", &[3, 2, 2, 3, 3], &evecs),
+            },
+            mask: None,
+            cones: Some(volume("cones", &dims, &cones)),
+            underlay: Some(volume("underlay", &dims, &underlay)),
+        };
+        let from_arrays = load_arrays(&options, arrays.clone(), "files").unwrap();
+        assert_eq!(from_arrays.0, from_files.0);
+        assert_eq!(from_arrays.1, from_files.1);
+        let (a, f) = (&from_arrays.2, &from_files.2);
+        assert_eq!(
+            (a.stats, a.dims, a.affine.rows()),
+            (f.stats, f.dims, f.affine.rows())
+        );
+        assert_eq!(a.underlay, f.underlay);
+        assert!(a.underlay.is_some() && !from_arrays.1.is_empty());
+        assert_eq!(
+            a.files,
+            ["evals", "evecs", "cones", "underlay"].map(PathBuf::from)
+        );
+        // The selected plane z = 1 holds voxels 6..12: all drawn.
+        assert_eq!((a.stats.selected, a.stats.drawn), (6, 6));
+        let whole = TensorFieldSpec {
+            slice: None,
+            underlay: None,
+            ..files
+        };
+        let whole_files = load(&whole, Path::new(""), "files").unwrap();
+        let whole_arrays = load_arrays(
+            &TensorFieldSpec {
+                slice: None,
+                ..options
+            },
+            FieldArrays {
+                underlay: None,
+                ..arrays.clone()
+            },
+            "files",
+        )
+        .unwrap();
+        assert_eq!(whole_arrays.0, whole_files.0);
+        assert_eq!(whole_arrays.2.stats, whole_files.2.stats);
+        let s = whole_arrays.2.stats;
+        assert_eq!((s.skipped.background, s.skipped.nonfinite), (1, 1));
+        assert_eq!(s.adjusted.negative, 1);
+        // A spec naming files beside arrays is refused.
+        let both = load_arrays(&whole, arrays, "x").unwrap_err().to_string();
+        assert!(both.contains("must not name files too"), "{both}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn arrays_and_affines_are_checked() {
+        let e = Affine::from_rows([[f64::NAN; 4]; 4]).unwrap_err();
+        assert!(e.contains("entry [0, 0] is NaN"), "{e}");
+        let mut rows = Affine::IDENTITY.rows();
+        rows[1][1] = 0.0;
+        assert!(Affine::from_rows(rows).unwrap_err().contains("singular"));
+        rows[1][1] = 1.0;
+        rows[3][3] = 2.0;
+        assert!(Affine::from_rows(rows).unwrap_err().contains("last row"));
+        let e = Volume::from_array("evals", &[2, 0, 1], Vec::new(), None).unwrap_err();
+        assert_eq!(e.to_string(), "evals: shape (2, 0, 1) holds no voxels");
+        let e = Volume::from_array("evals", &[2, 2], vec![0.0; 3], None).unwrap_err();
+        assert!(
+            e.to_string().contains("3 values do not fill shape (2, 2)"),
+            "{e}"
+        );
+        let v = Volume::from_array("t", &[2, 2, 2, 1, 1], vec![0.0; 8], None).unwrap();
+        assert_eq!(
+            (v.dims, v.affine.source),
+            (vec![2, 2, 2], AffineSource::Array)
+        );
     }
 
     #[test]

@@ -352,6 +352,33 @@ impl Scene {
         Ok(scene)
     }
 
+    /// A scene of one tensor field held in memory (the Python package's arrays), framed
+    /// automatically: [`field::load_arrays`], the same checks, per-voxel policy, placement
+    /// and report as a field read from files. `what` names the field in errors.
+    pub fn from_tensor_arrays(
+        spec: &TensorFieldSpec,
+        arrays: field::FieldArrays,
+        what: &str,
+    ) -> Result<Scene> {
+        let mut scene = Scene::empty();
+        let (glyphs, field_cones, report) = field::load_arrays(spec, arrays, what)?;
+        scene.push_field(glyphs, field_cones, report, what)?;
+        Ok(scene)
+    }
+
+    /// An empty scene with an automatic camera.
+    fn empty() -> Scene {
+        Scene {
+            camera: None,
+            background: [0.0; 3],
+            size: None,
+            listed: Vec::new(),
+            grids: Vec::new(),
+            cones: Vec::new(),
+            fields: Vec::new(),
+        }
+    }
+
     /// Appends a tensor field's glyphs (and its report) to the scene.
     pub fn add_tensor_field(
         &mut self,
@@ -360,6 +387,17 @@ impl Scene {
         what: &str,
     ) -> Result<()> {
         let (glyphs, field_cones, report) = field::load(spec, base_dir, what)?;
+        self.push_field(glyphs, field_cones, report, what)
+    }
+
+    /// Appends a loaded field, within the scene's glyph limit.
+    fn push_field(
+        &mut self,
+        glyphs: Vec<Ellipsoid>,
+        field_cones: Vec<Cone>,
+        report: FieldReport,
+        what: &str,
+    ) -> Result<()> {
         if self.ellipsoid_count() + glyphs.len() > MAX_GENERATED_GLYPHS {
             return Err(Error::Scene(format!(
                 "{what}: the scene would hold more than {MAX_GENERATED_GLYPHS} glyphs"
