@@ -93,9 +93,20 @@ impl GradientTable {
         let bval_rows = numbers(bval_text, bval)?;
         // b-values may be one row or one column (or any wrapping): take them in order.
         let bvals: Vec<f64> = bval_rows.into_iter().flatten().collect();
+        // Before the b-vector file is parsed, so a bad b-value is reported first (from_rows
+        // checks again, for tables that come from elsewhere).
+        check_bvals(&bvals, bval)?;
+        let rows = numbers(bvec_text, bvec)?;
+        Self::from_rows(bvals, &rows, bval, bvec)
+    }
+
+    /// A table from b-values and the rows of numbers a `.bvec` file holds — 3 rows of N values
+    /// (FSL) or N rows of 3 — with the checks [`GradientTable::parse`] makes (it reads the files
+    /// into these); for tables already in memory (the Python package's arrays). `bval` and
+    /// `bvec` name the sources in errors.
+    pub fn from_rows(bvals: Vec<f64>, rows: &[Vec<f64>], bval: &Path, bvec: &Path) -> Result<Self> {
         check_bvals(&bvals, bval)?;
         let n = bvals.len();
-        let rows = numbers(bvec_text, bvec)?;
         let lens: Vec<usize> = rows.iter().map(Vec::len).collect();
         let per_volume = rows.len() == n && lens.iter().all(|&l| l == 3);
         let three_rows = rows.len() == 3 && lens.iter().all(|&l| l == n);

@@ -274,8 +274,10 @@ pub struct FitSummary {
     pub min_diffusivity: f64,
     /// The cone image's flag values.
     pub cone_flags: ConeFlags,
-    /// The images written.
-    pub outputs: Outputs,
+    /// The images written; `None` (and absent from the JSON) for a fit of arrays in memory
+    /// ([`fit_arrays`]), which writes nothing.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outputs: Option<Outputs>,
 }
 
 impl FitSummary {
@@ -310,47 +312,145 @@ fn output_path(prefix: &Path, suffix: &str) -> PathBuf {
 pub fn run(opts: &FitOptions) -> Result<FitSummary> {
     let paths = check_options(opts)?;
     let (gradients, early_dwi) = gradient_source(opts)?;
-    let table = &gradients.table;
-    let b0 = table.b0_volumes();
-    let mut fitter = voxel_fitter(opts, &gradients, &b0)?;
+    let fitter = voxel_fitter(opts.sigma, opts.confidence, &gradients)?;
     let dwi = match early_dwi {
-        Some(dwi) => check_dwi(opts, dwi, &gradients)?,
-        None => check_dwi(opts, volume::read(&opts.dwi)?, &gradients)?,
+        Some(dwi) => check_dwi(&opts.dwi, dwi, &gradients)?,
+        None => check_dwi(&opts.dwi, volume::read(&opts.dwi)?, &gradients)?,
     };
     let spatial = dwi.spatial_dims();
-    let nvox: usize = spatial.iter().product();
-    let nvol = table.len();
-    let mask = read_mask(opts, spatial)?;
-    let in_mask = |v: usize| match &mask {
-        None => true,
-        Some(m) => m[v],
+    let mask = match &opts.mask {
+        Some(path) => Some(mask_flags(&volume::read(path)?, spatial, path)?),
+        None => None,
     };
-    fitter.floor = signal_floor(&dwi.data, nvox, nvol, &in_mask);
-    let outcomes = fit_all(&fitter, &dwi.data, nvox, nvol, &b0, &in_mask);
-    let noise = estimate_noise(opts, &outcomes, nvol, b0.len())?;
-    let images = assemble_images(&outcomes, nvox, noise.sigma);
-    write_images(&paths, &dwi, spatial, &images)?;
+    let fitted = fit_image(fitter, &dwi, mask.as_deref(), opts.sigma, &opts.dwi)?;
+    write_images(&paths, &dwi, spatial, &fitted.images)?;
+    let show = |p: &Path| p.display().to_string();
+    let outputs = Outputs {
+        evals: show(&paths[0]),
+        evecs: show(&paths[1]),
+        fa: show(&paths[2]),
+        cone_deg: show(&paths[3]),
+    };
     Ok(summarize(
-        opts, &gradients, &fitter, &dwi, noise, images, &paths,
+        &opts.dwi,
+        opts.confidence,
+        &gradients,
+        &dwi,
+        &fitted,
+        Some(outputs),
     ))
+}
+
+/// A diffusion-weighted acquisition held in memory (the Python package's arrays), for
+/// [`fit_arrays`]: what `glyphmarch fit` would read from its files.
+#[derive(Clone, Debug)]
+pub struct FitArrays {
+    /// The 4-D image (x, y, z, volume) ([`volume::Image::from_array`]).
+    pub dwi: volume::Image,
+    /// One b-value per volume (s/mm²).
+    pub bvals: Vec<f64>,
+    /// The b-vectors as rows of numbers, as a `.bvec` file holds them: 3 rows of N values (FSL)
+    /// or N rows of 3 (see [`GradientTable::from_rows`]).
+    pub bvecs: Vec<Vec<f64>>,
+    /// A 3-D image on the DWI's grid; voxels where it is 0 (or not finite) are not fitted.
+    pub mask: Option<volume::Image>,
+    /// Where the noise sd σ of the cones comes from.
+    pub sigma: Sigma,
+    /// Coverage of each cone, in (0, 1).
+    pub confidence: f64,
+}
+
+/// What [`fit_arrays`] returns: the four images [`run`] writes, in file order (the first index
+/// fastest, then the component), and the summary it prints.
+#[derive(Clone, Debug)]
+pub struct FitImages {
+    /// Spatial size (x, y, z).
+    pub dims: [usize; 3],
+    /// (x, y, z, 3) eigenvalues, descending (0 where not fitted).
+    pub evals: Vec<f32>,
+    /// (x, y, z, 3, 3) eigenvectors in columns: `[…, i, j]` is component i of eigenvector j.
+    pub evecs: Vec<f32>,
+    /// (x, y, z) fractional anisotropy.
+    pub fa: Vec<f32>,
+    /// (x, y, z) cone half-angles in degrees, or [`CONE_UNDEFINED`] / [`CONE_NOT_FITTED`].
+    pub cone_deg: Vec<f32>,
+    /// The summary `glyphmarch fit` prints, without `outputs`.
+    pub summary: FitSummary,
+}
+
+/// `glyphmarch fit` on arrays held in memory: the same checks (in the same order), gradient
+/// table, fitter, noise estimate and summary as [`run`], nothing read or written. Errors name
+/// the arrays `dwi`, `bvals`, `bvecs` and `mask` where the command names its files.
+pub fn fit_arrays(input: FitArrays) -> Result<FitImages> {
+    check_numbers(input.sigma, input.confidence)?;
+    let (dwi_name, bval, bvec) = (Path::new("dwi"), Path::new("bvals"), Path::new("bvecs"));
+    let gradients = Gradients {
+        table: GradientTable::from_rows(input.bvals, &input.bvecs, bval, bvec)?,
+        bval: bval.to_path_buf(),
+        bvec: bvec.to_path_buf(),
+        origin: "given",
+    };
+    let fitter = voxel_fitter(input.sigma, input.confidence, &gradients)?;
+    let dwi = check_dwi(dwi_name, input.dwi, &gradients)?;
+    let spatial = dwi.spatial_dims();
+    let mask = match &input.mask {
+        Some(m) => Some(mask_flags(m, spatial, Path::new("mask"))?),
+        None => None,
+    };
+    let fitted = fit_image(fitter, &dwi, mask.as_deref(), input.sigma, dwi_name)?;
+    let summary = summarize(dwi_name, input.confidence, &gradients, &dwi, &fitted, None);
+    let OutputImages {
+        evals,
+        evecs,
+        fa,
+        cone,
+        ..
+    } = fitted.images;
+    Ok(FitImages {
+        dims: spatial,
+        evals,
+        evecs,
+        fa,
+        cone_deg: cone,
+        summary,
+    })
+}
+
+/// One image fitted: the fitter as used (its signal floor set from the data), the noise
+/// estimate and the output images.
+struct Fitted {
+    fitter: VoxelFitter,
+    noise: NoiseEstimate,
+    images: OutputImages,
+}
+
+/// Fits every voxel of a checked `dwi` (`mask`: one keep flag per voxel), estimates σ as
+/// `sigma` asks and lays the results out as images; `dwi_path` names the image in errors.
+fn fit_image(
+    mut fitter: VoxelFitter,
+    dwi: &volume::Image,
+    mask: Option<&[bool]>,
+    sigma: Sigma,
+    dwi_path: &Path,
+) -> Result<Fitted> {
+    let nvox = dwi.spatial_voxels();
+    let nvol = dwi.volumes();
+    let in_mask = |v: usize| mask.is_none_or(|m| m[v]);
+    fitter.floor = signal_floor(&dwi.data, nvox, nvol, &in_mask);
+    let outcomes = fit_all(&fitter, &dwi.data, nvox, nvol, &fitter.b0, &in_mask);
+    let noise = estimate_noise(sigma, dwi_path, &outcomes, nvol, fitter.b0.len())?;
+    let images = assemble_images(&outcomes, nvox, noise.sigma);
+    Ok(Fitted {
+        fitter,
+        noise,
+        images,
+    })
 }
 
 /// Checks the options that need no file (confidence, σ, the output prefix and its directory)
 /// and returns the four output paths: evals, evecs, FA, cone angles.
 fn check_options(opts: &FitOptions) -> Result<[PathBuf; 4]> {
-    if !(opts.confidence > 0.0 && opts.confidence < 1.0) {
-        return Err(Error::Usage(format!(
-            "--confidence must lie strictly between 0 and 1, got {}",
-            opts.confidence
-        )));
-    }
-    if let Sigma::Given(s) = opts.sigma {
-        if !(s.is_finite() && s > 0.0) {
-            return Err(Error::Usage(format!(
-                "--sigma must be a finite number > 0, got {s}"
-            )));
-        }
-    }
+    check_numbers(opts.sigma, opts.confidence)?;
     if opts.out_prefix.file_name().is_none() {
         return Err(Error::input(
             &opts.out_prefix,
@@ -374,11 +474,29 @@ fn check_options(opts: &FitOptions) -> Result<[PathBuf; 4]> {
     ])
 }
 
+/// The confidence must lie in (0, 1) and a given σ be finite and > 0.
+fn check_numbers(sigma: Sigma, confidence: f64) -> Result<()> {
+    if !(confidence > 0.0 && confidence < 1.0) {
+        return Err(Error::Usage(format!(
+            "--confidence must lie strictly between 0 and 1, got {confidence}"
+        )));
+    }
+    if let Sigma::Given(s) = sigma {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(Error::Usage(format!(
+                "--sigma must be a finite number > 0, got {s}"
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// The fitter of the acquisition, once the table is known to support the requested σ
 /// (`--sigma-from-b0` needs two b = 0 volumes, `b0`) and to determine a tensor.
-fn voxel_fitter(opts: &FitOptions, gradients: &Gradients, b0: &[usize]) -> Result<VoxelFitter> {
+fn voxel_fitter(sigma: Sigma, confidence: f64, gradients: &Gradients) -> Result<VoxelFitter> {
     let table = &gradients.table;
-    if opts.sigma == Sigma::FromB0 && b0.len() < 2 {
+    let b0 = table.b0_volumes();
+    if sigma == Sigma::FromB0 && b0.len() < 2 {
         return Err(Error::input(
             &gradients.bval,
             format!(
@@ -389,7 +507,7 @@ fn voxel_fitter(opts: &FitOptions, gradients: &Gradients, b0: &[usize]) -> Resul
             ),
         ));
     }
-    VoxelFitter::new(table, opts.confidence).ok_or_else(|| {
+    VoxelFitter::new(table, confidence).ok_or_else(|| {
         Error::input(
             &gradients.bvec,
             "the gradient table cannot determine a tensor: it needs at least 6 non-coplanar \
@@ -508,15 +626,12 @@ fn gradient_source(opts: &FitOptions) -> Result<(Gradients, Option<volume::Image
     }
 }
 
-/// Checks the diffusion-weighted image: 4-D (x, y, z, volume), one volume per table entry.
-fn check_dwi(
-    opts: &FitOptions,
-    dwi: volume::Image,
-    gradients: &Gradients,
-) -> Result<volume::Image> {
+/// Checks the diffusion-weighted image (`path` names it): 4-D (x, y, z, volume), one volume
+/// per table entry.
+fn check_dwi(path: &Path, dwi: volume::Image, gradients: &Gradients) -> Result<volume::Image> {
     if dwi.dims.len() != 4 {
         return Err(Error::input(
-            &opts.dwi,
+            path,
             format!(
                 "expected a 4-D image (x, y, z, volume), found shape {:?}",
                 dwi.dims
@@ -525,17 +640,13 @@ fn check_dwi(
     }
     gradients
         .table
-        .check_volumes(dwi.volumes(), &opts.dwi, &gradients.bval)?;
+        .check_volumes(dwi.volumes(), path, &gradients.bval)?;
     Ok(dwi)
 }
 
-/// The mask as one keep flag per voxel (the rule of [`crate::scene::field::mask_keeps`]);
-/// `None` without `--mask`. It must have the image's spatial shape and one volume.
-fn read_mask(opts: &FitOptions, spatial: [usize; 3]) -> Result<Option<Vec<bool>>> {
-    let Some(path) = &opts.mask else {
-        return Ok(None);
-    };
-    let m = volume::read(path)?;
+/// The mask `m` (named `path` in errors) as one keep flag per voxel (the rule of
+/// [`crate::scene::field::mask_keeps`]). It must have the image's spatial shape and one volume.
+fn mask_flags(m: &volume::Image, spatial: [usize; 3], path: &Path) -> Result<Vec<bool>> {
     if m.spatial_dims() != spatial || m.volumes() != 1 {
         return Err(Error::input(
             path,
@@ -545,12 +656,10 @@ fn read_mask(opts: &FitOptions, spatial: [usize; 3]) -> Result<Option<Vec<bool>>
             ),
         ));
     }
-    Ok(Some(
-        m.data
-            .iter()
-            .map(|&v| crate::scene::field::mask_keeps(v as f64))
-            .collect(),
-    ))
+    Ok(m.data
+        .iter()
+        .map(|&v| crate::scene::field::mask_keeps(v as f64))
+        .collect())
 }
 
 /// The floor signals are raised to before the logarithm. DIPY raises signals to 1e-4; go
@@ -581,9 +690,10 @@ struct NoiseEstimate {
 
 /// Pools the noise estimates over the fitted voxels and picks σ as `--sigma`,
 /// `--sigma-from-b0` or (by default) the residuals ask; an estimate that cannot be made is an
-/// error naming the image.
+/// error naming the image (`dwi`).
 fn estimate_noise(
-    opts: &FitOptions,
+    sigma: Sigma,
+    dwi: &Path,
     outcomes: &[std::result::Result<Compact, Skip>],
     nvol: usize,
     b0_volumes: usize,
@@ -596,12 +706,12 @@ fn estimate_noise(
     let sigma_b0 =
         (b0_dof > 0).then(|| (fitted.iter().map(|c| c.b0_ss).sum::<f64>() / b0_dof as f64).sqrt());
     let (sigma, source) =
-        match opts.sigma {
+        match sigma {
             Sigma::Given(s) => (s, "given"),
             Sigma::FromB0 => match sigma_b0 {
                 Some(s) if s > 0.0 && s.is_finite() => (s, "b0"),
                 _ => return Err(Error::input(
-                    &opts.dwi,
+                    dwi,
                     "--sigma-from-b0: the b = 0 volumes do not vary in any fitted voxel (or no \
                      voxel was fitted), so their spread cannot estimate the noise; give --sigma",
                 )),
@@ -610,7 +720,7 @@ fn estimate_noise(
                 Some(s) if s.is_finite() => (s, "residuals"),
                 _ => {
                     return Err(Error::input(
-                        &opts.dwi,
+                        dwi,
                         "cannot estimate σ from the fit residuals (no voxel fitted, or only 7 \
                      volumes); give --sigma",
                     ))
@@ -743,21 +853,25 @@ fn median(mut angles: Vec<f64>) -> Option<f64> {
     }
 }
 
-/// What the run did, as `glyphmarch fit` prints it.
+/// What the run did, as `glyphmarch fit` prints it (`dwi` names the image).
 fn summarize(
-    opts: &FitOptions,
+    dwi_path: &Path,
+    confidence: f64,
     gradients: &Gradients,
-    fitter: &VoxelFitter,
     dwi: &volume::Image,
-    noise: NoiseEstimate,
-    images: OutputImages,
-    paths: &[PathBuf; 4],
+    fitted: &Fitted,
+    outputs: Option<Outputs>,
 ) -> FitSummary {
+    let Fitted {
+        fitter,
+        noise,
+        images,
+    } = fitted;
     let n_fitted = images.fitted;
     let show = |p: &Path| p.display().to_string();
     let table = &gradients.table;
     FitSummary {
-        dwi: show(&opts.dwi),
+        dwi: show(dwi_path),
         bval: show(&gradients.bval),
         bvec: show(&gradients.bvec),
         gradients: gradients.origin,
@@ -771,12 +885,12 @@ fn summarize(
         unit_tolerance: UNIT_TOLERANCE,
         voxels: dwi.spatial_voxels(),
         voxels_fitted: n_fitted,
-        skipped: images.skipped,
+        skipped: images.skipped.clone(),
         direction_undefined: images.undefined,
         eigenvalues_clamped: images.clamped,
         mean_fa: (n_fitted > 0).then(|| images.fa_sum / n_fitted as f64),
-        median_cone_deg: median(images.angles),
-        confidence: opts.confidence,
+        median_cone_deg: median(images.angles.clone()),
+        confidence,
         sigma: noise.sigma,
         sigma_source: noise.source,
         sigma_residuals: noise.residuals,
@@ -787,12 +901,7 @@ fn summarize(
             direction_undefined: CONE_UNDEFINED,
             not_fitted: CONE_NOT_FITTED,
         },
-        outputs: Outputs {
-            evals: show(&paths[0]),
-            evecs: show(&paths[1]),
-            fa: show(&paths[2]),
-            cone_deg: show(&paths[3]),
-        },
+        outputs,
     }
 }
 
@@ -849,6 +958,118 @@ fn fit_all(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// One acquisition fitted from files by [`run`] and from arrays by [`fit_arrays`]: the
+    /// same images, bit for bit, and the same summary but for the sources' names.
+    #[test]
+    fn arrays_fit_as_files_do() {
+        let dir =
+            std::env::temp_dir().join(format!("glyphmarch-fit-arrays-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let s = std::f64::consts::FRAC_1_SQRT_2;
+        let g: [[f64; 3]; 9] = [
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [s, s, 0.0],
+            [s, 0.0, s],
+            [0.0, s, s],
+            [s, -s, 0.0],
+            [s, 0.0, -s],
+            [0.0, s, -s],
+        ];
+        let bvals: Vec<f64> = [0.0, 0.0].into_iter().chain([1000.0; 9]).collect();
+        let bvecs: Vec<[f64; 3]> = [[0.0; 3], [0.0; 3]].into_iter().chain(g).collect();
+        let (nvox, nvol) = (6usize, bvals.len());
+        let mut dwi = vec![0f32; nvox * nvol];
+        for v in 0..nvox {
+            let (sn, cs) = (v as f64 * 0.4).sin_cos();
+            let e1 = glam::DVec3::new(cs, sn, 0.0);
+            for t in 0..nvol {
+                let gv = glam::DVec3::from_array(bvecs[t]);
+                let adc = 3e-4 + 1.4e-3 * e1.dot(gv).powi(2) + 1e-4 * gv.z * gv.z;
+                // Deterministic "noise", so that σ and the cones are not zero.
+                let wobble = 1.0 + 0.02 * ((t * 7 + v * 3) as f64).sin();
+                dwi[v + nvox * t] = (300.0 * (-bvals[t] * adc).exp() * wobble) as f32;
+            }
+        }
+        // Voxel 5 outside the mask.
+        let mask: Vec<f32> = (0..nvox).map(|v| (v != 5) as u8 as f32).collect();
+        let header = volume::NiftiHeader {
+            pixdim: [1.0; 8],
+            ..Default::default()
+        };
+        let dwi_path = dir.join("dwi.nii");
+        let mask_path = dir.join("mask.nii");
+        volume::write_f32(&dwi_path, &header, &[3, 2, 1, nvol], &dwi, "t").unwrap();
+        volume::write_f32(&mask_path, &header, &[3, 2, 1], &mask, "t").unwrap();
+        let text = |rows: Vec<String>| rows.join("\n") + "\n";
+        std::fs::write(
+            dir.join("dwi.bval"),
+            text(bvals.iter().map(|b| format!("{b:?}")).collect()),
+        )
+        .unwrap();
+        std::fs::write(
+            dir.join("dwi.bvec"),
+            text(
+                (0..3)
+                    .map(|a| {
+                        bvecs
+                            .iter()
+                            .map(|g| format!("{:?}", g[a]))
+                            .collect::<Vec<_>>()
+                            .join(" ")
+                    })
+                    .collect(),
+            ),
+        )
+        .unwrap();
+        let prefix = dir.join("out");
+        let summary = run(&FitOptions {
+            dwi: dwi_path,
+            bval: None,
+            bvec: None,
+            grad: None,
+            mask: Some(mask_path),
+            sigma: Sigma::FromB0,
+            confidence: 0.9,
+            out_prefix: prefix.clone(),
+        })
+        .unwrap();
+        let fitted = fit_arrays(FitArrays {
+            dwi: volume::Image::from_array("dwi", &[3, 2, 1, nvol], dwi).unwrap(),
+            bvals: bvals.clone(),
+            bvecs: bvecs.iter().map(|g| g.to_vec()).collect(),
+            mask: Some(volume::Image::from_array("mask", &[3, 2, 1], mask).unwrap()),
+            sigma: Sigma::FromB0,
+            confidence: 0.9,
+        })
+        .unwrap();
+        for (suffix, data) in [
+            ("_evals.nii.gz", &fitted.evals),
+            ("_evecs.nii.gz", &fitted.evecs),
+            ("_fa.nii.gz", &fitted.fa),
+            ("_cone_deg.nii.gz", &fitted.cone_deg),
+        ] {
+            let written = volume::read(&output_path(&prefix, suffix)).unwrap();
+            assert_eq!(&written.data, data, "{suffix}");
+        }
+        let json = |s: &FitSummary| {
+            let mut v: serde_json::Value = serde_json::from_str(&s.to_json()).unwrap();
+            for key in ["dwi", "bval", "bvec", "outputs", "gradients", "bvec_layout"] {
+                v.as_object_mut().unwrap().remove(key);
+            }
+            v
+        };
+        assert_eq!(json(&fitted.summary), json(&summary));
+        assert_eq!(fitted.summary.skipped.masked, 1);
+        assert_eq!(fitted.summary.voxels_fitted, 5);
+        assert!(fitted.summary.outputs.is_none() && !fitted.summary.to_json().contains("outputs"));
+        // (N, 3) rows, as given here, and FSL's (3, N) read alike.
+        assert_eq!(fitted.summary.bvec_layout, BvecLayout::RowPerVolume);
+        assert_eq!(summary.bvec_layout, BvecLayout::ThreeRows);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn output_paths_append_suffixes() {

@@ -26,6 +26,36 @@ pub struct Image {
 }
 
 impl Image {
+    /// An image held in memory (the Python package's arrays): `data` in file order, the first
+    /// index fastest, sizes `dims` with trailing 1s beyond the third dropped as the readers
+    /// drop them, and a header that has no geometry (`fit` needs none: b-vectors are in the
+    /// voxel axes). `name` stands for the file in errors.
+    pub fn from_array(name: &str, dims: &[usize], data: Vec<f32>) -> Result<Image> {
+        let values = dims
+            .iter()
+            .try_fold(1usize, |acc, &d| acc.checked_mul(d))
+            .filter(|&v| v > 0 && v as u64 <= crate::volume::MAX_NIFTI_VALUES);
+        if dims.is_empty() || values != Some(data.len()) {
+            return Err(Error::input(
+                name,
+                format!(
+                    "{} values do not fill shape {dims:?} (at most {} values)",
+                    data.len(),
+                    crate::volume::MAX_NIFTI_VALUES
+                ),
+            ));
+        }
+        let mut dims = dims.to_vec();
+        while dims.len() > 3 && dims.last() == Some(&1) {
+            dims.pop();
+        }
+        Ok(Image {
+            dims,
+            data,
+            header: NiftiHeader::default(),
+        })
+    }
+
     /// Number of voxels in the first three dimensions.
     pub fn spatial_voxels(&self) -> usize {
         self.spatial_dims().iter().product()
