@@ -197,6 +197,7 @@ def render(
     view: Optional[str] = None,
     radiological: bool = False,
     camera: Optional[Mapping[str, Any]] = None,
+    projection: Optional[str] = None,
     method: str = "sdf",
     size: Tuple[int, int] = DEFAULT_SIZE,
     scale: Union[None, str, float] = None,
@@ -259,6 +260,10 @@ def render(
         ``{"eye": (x, y, z), "target": (x, y, z), "up": (0, 1, 0), "fov_y_deg": 40}`` (world
         coordinates; up and fov optional) instead of a view. Default: on +z looking at the
         glyphs' centre, framing them all.
+    projection : {"perspective", "orthographic"}, optional
+        The camera's projection (default perspective): orthographic rays are parallel, the
+        view as high as the perspective one is at the target, as mrview and FSLeyes show a
+        slice; see the README's "Camera convention".
     method : str
         ``"sdf"`` (default), ``"analytic"``, ``"splat"``, ``"poly724"``, any ``polyN``,
         ``"superquadric"``, ``"boxes"``, with settings after colons (``"sdf:steps=32"``,
@@ -351,6 +356,7 @@ def render(
         view,
         bool(radiological),
         _camera(camera),
+        projection,
         None if background is None else tuple(background),
         cull,
         bool(labels),

@@ -24,6 +24,7 @@ def render(
     view: Optional[str],
     radiological: bool,
     camera: Optional[Tuple[Sequence[float], Sequence[float], Sequence[float], float]],
+    projection: Optional[str],
     background: Optional[Tuple[float, float, float]],
     cull: str,
     labels: bool,

@@ -28,7 +28,7 @@ use glyphmarch::scene::field::{
 };
 use glyphmarch::scene::info::SceneInfo;
 use glyphmarch::scene::view::VIEW_FOV_DEG;
-use glyphmarch::scene::{AnatomicalView, Camera, DEFAULT_SIZE};
+use glyphmarch::scene::{AnatomicalView, Camera, Projection, DEFAULT_SIZE};
 use glyphmarch::{Context, ContextOptions, Error, Method, Renderer, Scene};
 use numpy::ndarray::{Array, IxDyn, ShapeBuilder};
 use numpy::{IntoPyArray, PyArrayDyn, PyReadonlyArrayDyn, PyUntypedArrayMethods};
@@ -305,7 +305,7 @@ type CameraArgs = ([f64; 3], [f64; 3], [f64; 3], f64);
 /// Renders a tensor field held in numpy arrays; see `glyphmarch.render`. Returns the (H, W, 3)
 /// uint8 image and the field's warnings.
 #[pyfunction]
-#[pyo3(signature = (field, method, size, view, radiological, camera, background, cull, labels, encoding, device))]
+#[pyo3(signature = (field, method, size, view, radiological, camera, projection, background, cull, labels, encoding, device))]
 #[allow(clippy::too_many_arguments)]
 fn render<'py>(
     py: Python<'py>,
@@ -315,6 +315,7 @@ fn render<'py>(
     view: Option<String>,
     radiological: bool,
     camera: Option<CameraArgs>,
+    projection: Option<String>,
     background: Option<[f64; 3]>,
     cull: String,
     labels: bool,
@@ -357,6 +358,10 @@ fn render<'py>(
         ),
         (None, _) => None,
     };
+    let projection: Option<Projection> = projection
+        .map(|p| p.parse())
+        .transpose()
+        .map_err(|e| engine_error(py, e))?;
     let srgb = match encoding.as_str() {
         "linear" => false,
         "srgb" => true,
@@ -398,6 +403,9 @@ fn render<'py>(
         if camera.is_some() {
             scene.camera = camera;
         }
+        if let Some(p) = projection {
+            scene.set_projection(p);
+        }
         if let Some(b) = background {
             scene.background = b;
         }
@@ -406,12 +414,8 @@ fn render<'py>(
         let image = validated(&ctx, || {
             let mut renderer = Renderer::new(&ctx, &scene, size)?;
             renderer.set_culling(culling)?;
-            let camera = scene.camera_or_default();
-            let mut image = renderer.render(method, &camera)?;
-            if labels {
-                glyphmarch::render::labels::draw_orientation_labels(&mut image, &camera);
-            }
-            Ok(image)
+            renderer.set_orientation_labels(labels)?;
+            renderer.render(method, &scene.camera_or_default())
         })?;
         let lut = srgb.then(glyphmarch::render::target::srgb_lut);
         let rgb: Vec<u8> = image

@@ -43,6 +43,7 @@ def raises(needle: str, call, *args, **kwargs) -> str:
         ({"method": "sdf:steps=0"}, "steps"),
         ({"view": "transverse"}, "view \"transverse\": axial, coronal or sagittal"),
         ({"radiological": True}, "radiological needs a view"),
+        ({"projection": "fisheye"}, "unknown projection \"fisheye\" (perspective or orthographic)"),
         ({"view": "axial", "camera": {"eye": (0, 0, 5), "target": (0, 0, 0)}}, "not both"),
         ({"camera": {"eye": (0, 0, 0), "target": (0, 0, 0)}}, "eye"),
         ({"slice": "q:1"}, "slice axis \"q\": expected one of x, y, z (or i, j, k)"),

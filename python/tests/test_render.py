@@ -57,7 +57,12 @@ def test_methods_match_the_cli(synthetic, cli, method):
 
 @pytest.mark.parametrize(
     "view, radiological, extra",
-    [("coronal", False, {}), ("axial", True, {}), ("sagittal", False, {"labels": True})],
+    [
+        ("coronal", False, {}),
+        ("axial", True, {}),
+        ("sagittal", False, {"labels": True}),
+        ("coronal", False, {"projection": "orthographic", "labels": True}),
+    ],
 )
 def test_views_match_the_cli(synthetic, cli, view, radiological, extra):
     d, a, f = synthetic
@@ -66,10 +71,11 @@ def test_views_match_the_cli(synthetic, cli, view, radiological, extra):
         a["evals"], a["evecs"], AFFINE, view=view, radiological=radiological, size=size,
         encoding="srgb", **extra,
     )
-    png = d / f"cli-{view}-{radiological}.png"
+    png = d / f"cli-{view}-{radiological}-{extra.get('projection', 'perspective')}.png"
     args = ["--view", view, "--encoding", "srgb"]
     args += ["--radiological"] if radiological else []
     args += ["--labels"] if extra.get("labels") else []
+    args += ["--projection", extra["projection"]] if "projection" in extra else []
     cli("render", "--evals", f["evals"], "--evecs", f["evecs"], "--size", "90x90", *args,
         "--out", png)
     assert_same_image(image, png, size)
