@@ -32,10 +32,7 @@ void main() {
                   * 2.0 - 1.0;
     // Eye inside (or within the near distance of) the box: mirror it (see ellipsoid_box.vert).
     vec3 forward_local = Rt * frame.forward.xyz;
-    bool inside = ORTHOGRAPHIC == 1u
-        ? -dot(eye_local, forward_local) - dot(half_size, abs(forward_local))
-              <= frame.eye_near.w * 1.001
-        : all(lessThan(abs(eye_local), half_size + vec3(frame.eye_near.w)));
+    bool inside = box_cut_by_near_plane(eye_local, half_size, forward_local);
     if (inside) corner = -corner;
     vec3 local = corner * half_size;
     v_local = local;

@@ -57,10 +57,7 @@ void main() {
     // inside out: the far faces then face the eye and survive back-face culling.
     // Orthographic: the same wherever the near plane cuts the box.
     vec3 forward_local = Rt * frame.forward.xyz;
-    bool inside = ORTHOGRAPHIC == 1u
-        ? -dot(eye_local, forward_local) - dot(half_size, abs(forward_local))
-              <= frame.eye_near.w * 1.001
-        : all(lessThan(abs(eye_local), half_size + vec3(frame.eye_near.w)));
+    bool inside = box_cut_by_near_plane(eye_local, half_size, forward_local);
     if (inside) corner = -corner;
     vec3 local = corner * half_size;
     v_local = local;
@@ -69,10 +66,7 @@ void main() {
     v_color = in_color.rgb;
     v_forward_local = forward_local;
     v_inside = inside ? 1u : 0u;
-    v_size_px = ORTHOGRAPHIC == 1u
-        ? max(max(radii.x, radii.y), radii.z) * frame.pixels_per_unit
-        : max(max(radii.x, radii.y), radii.z) * frame.pixels_per_unit
-              / max(length(eye_local), 1e-30);
+    v_size_px = size_on_screen_px(radii, eye_local);
 #ifdef DEBUG_OUTPUTS
     v_to_world = R;
 #endif

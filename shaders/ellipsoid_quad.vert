@@ -170,10 +170,7 @@ void main() {
     v_color = in_color.rgb;
     v_forward_local = Rt * f;
     v_inside = near_cut ? 1u : 0u;
-    v_size_px = ORTHOGRAPHIC == 1u
-        ? max(max(radii.x, radii.y), radii.z) * frame.pixels_per_unit
-        : max(max(radii.x, radii.y), radii.z) * frame.pixels_per_unit
-              / max(length(eye_local), 1e-30);
+    v_size_px = size_on_screen_px(radii, eye_local);
 #ifdef DEBUG_OUTPUTS
     v_to_world = R;
 #endif

@@ -18,6 +18,26 @@ layout(push_constant) uniform Frame {
 #endif
 } frame;
 
+// Whether a glyph's proxy box (half size `half_size` about the glyph, whose frame sees the eye
+// at `eye_local` and the view direction as `forward_local`) must be drawn inside out, its far
+// faces facing the eye: perspective, the eye inside the box or within the near distance of
+// it; orthographic, the near plane (through the eye's plane, parallel to it) cutting the box.
+bool box_cut_by_near_plane(vec3 eye_local, vec3 half_size, vec3 forward_local) {
+    if (ORTHOGRAPHIC == 1u) {
+        return -dot(eye_local, forward_local) - dot(half_size, abs(forward_local))
+               <= frame.eye_near.w * 1.001;
+    }
+    return all(lessThan(abs(eye_local), half_size + vec3(frame.eye_near.w)));
+}
+
+// Largest radius of a glyph on screen, in pixels (level of detail): at its distance from the
+// eye, or (orthographic) the same at every depth.
+float size_on_screen_px(vec3 radii, vec3 eye_local) {
+    float r = max(max(radii.x, radii.y), radii.z);
+    if (ORTHOGRAPHIC == 1u) return r * frame.pixels_per_unit;
+    return r * frame.pixels_per_unit / max(length(eye_local), 1e-30);
+}
+
 // Orthographic reversed-Z depth of view depth z (engine: scene::camera::DepthMap):
 // (far − z)/(far − near), read from the matrix's depth row a·(p − eye) + b with a = −f/(far − near).
 float ortho_depth(float z) {

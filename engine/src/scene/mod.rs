@@ -344,28 +344,15 @@ impl Scene {
     /// A scene of `grid` with an automatic camera (used by `bench` for `--counts`).
     pub fn from_grid(grid: TensorGrid) -> Scene {
         Scene {
-            camera: None,
-            background: [0.0; 3],
-            size: None,
-            listed: Vec::new(),
             grids: vec![grid],
-            cones: Vec::new(),
-            fields: Vec::new(),
+            ..Scene::empty()
         }
     }
 
     /// A scene of one tensor field (the command line's `--evals`/`--tensor`), framed
     /// automatically; relative paths resolve against the current directory.
     pub fn from_tensor_field(spec: &TensorFieldSpec) -> Result<Scene> {
-        let mut scene = Scene {
-            camera: None,
-            background: [0.0; 3],
-            size: None,
-            listed: Vec::new(),
-            grids: Vec::new(),
-            cones: Vec::new(),
-            fields: Vec::new(),
-        };
+        let mut scene = Scene::empty();
         scene.add_tensor_field(spec, Path::new(""), "command line")?;
         Ok(scene)
     }
