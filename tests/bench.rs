@@ -174,6 +174,51 @@ fn short_bench_writes_four_consistent_files() {
     assert!(svg.contains("5th–95th percentile"), "error bars explained");
 }
 
+/// `--projection orthographic` benches the grids with the orthographic camera and says so in
+/// summary.json and table.md; the default run says perspective.
+#[test]
+fn bench_with_the_orthographic_camera() {
+    let run = |name: &str, extra: &[&str]| {
+        let dir = fresh_output_dir(name);
+        let out = binary::bin()
+            .args([
+                "bench",
+                "--methods",
+                "sdf,splat",
+                "--counts",
+                "64",
+                "--frames",
+                "2",
+            ])
+            .args([
+                "--warmup-frames",
+                "1",
+                "--size",
+                "96x80",
+                "--quiet",
+                "--validation",
+            ])
+            .args(extra)
+            .arg("--out")
+            .arg(&dir)
+            .output()
+            .unwrap();
+        binary::assert_succeeded(&out);
+        let table = std::fs::read_to_string(dir.join("table.md")).unwrap();
+        (common::read_json(&dir.join("summary.json")), table)
+    };
+    let (ortho, table) = run("bench-ortho", &["--projection", "orthographic"]);
+    assert_eq!(ortho["projection"], "orthographic");
+    assert!(table.contains("orthographic camera"), "{table}");
+    let (persp, table) = run("bench-persp", &[]);
+    assert_eq!(persp["projection"], "perspective");
+    assert!(!table.contains("camera"), "{table}");
+    // The same glyphs seen in parallel cover other pixels than in perspective.
+    let covered = |s: &serde_json::Value| s["cells"][0]["covered_px"].as_u64().unwrap();
+    assert!(covered(&ortho) > 0 && covered(&persp) > 0);
+    assert_ne!(covered(&ortho), covered(&persp));
+}
+
 #[test]
 fn poly724_and_sdf_agree_on_coverage() {
     let scene = Scene::from_json(

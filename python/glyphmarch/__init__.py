@@ -463,6 +463,7 @@ def bench(
     seed: int = _native.BENCH_SEED,
     rounds: int = _native.BENCH_ROUNDS,
     cull: str = "frustum",
+    projection: Optional[str] = None,
     scene: Union[None, str, os.PathLike] = None,
     field: Optional[Mapping[str, Any]] = None,
     out: Union[None, str, os.PathLike] = None,
@@ -485,8 +486,8 @@ def bench(
         Timed seconds per (method, count) cell.
     frames : int, optional
         A fixed number of timed frames per cell on a fixed camera path instead of ``seconds``.
-    warmup_frames, size, seed, rounds, cull
-        As ``glyphmarch bench --warmup-frames --size --seed --rounds --cull``.
+    warmup_frames, size, seed, rounds, cull, projection
+        As ``glyphmarch bench --warmup-frames --size --seed --rounds --cull --projection``.
     scene : path, optional
         A scene JSON file to bench instead of the grids.
     field : dict, optional
@@ -520,6 +521,7 @@ def bench(
         int(seed),
         int(rounds),
         cull,
+        projection,
         None if scene is None else os.fspath(scene),
         field_dict,
         None if out is None else os.fspath(out),

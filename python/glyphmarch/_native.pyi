@@ -51,6 +51,7 @@ def bench(
     seed: int,
     rounds: int,
     cull: str,
+    projection: Optional[str],
     scene: Optional[str],
     field: Optional[Dict[str, Any]],
     out: Optional[str],

@@ -540,7 +540,7 @@ fn fit<'py>(
 /// Runs the bench (the paper's experiment) and returns summary.json's contents; see
 /// `glyphmarch.bench`.
 #[pyfunction]
-#[pyo3(name = "bench", signature = (methods, counts, seconds, frames, warmup_frames, size, seed, rounds, cull, scene, field, out, progress, device))]
+#[pyo3(name = "bench", signature = (methods, counts, seconds, frames, warmup_frames, size, seed, rounds, cull, projection, scene, field, out, progress, device))]
 #[allow(clippy::too_many_arguments)]
 fn run_bench<'py>(
     py: Python<'py>,
@@ -553,6 +553,7 @@ fn run_bench<'py>(
     seed: u64,
     rounds: u32,
     cull: String,
+    projection: Option<String>,
     scene: Option<PathBuf>,
     field: Option<&Bound<'py, PyDict>>,
     out: Option<PathBuf>,
@@ -578,9 +579,13 @@ fn run_bench<'py>(
             ))
         }
     };
+    let projection: Option<Projection> = projection
+        .map(|p| p.parse())
+        .transpose()
+        .map_err(|e| engine_error(py, e))?;
     let field = field.map(field_of).transpose()?;
     let summary = py.detach(move || -> Result<_, Error> {
-        let scene = match (scene, field) {
+        let mut scene = match (scene, field) {
             (Some(_), Some(_)) => {
                 return Err(Error::Usage(
                     "bench: give a scene file or a tensor field, not both".into(),
@@ -593,6 +598,9 @@ fn run_bench<'py>(
             )),
             (None, None) => None,
         };
+        if let (Some((_, s)), Some(p)) = (&mut scene, projection) {
+            s.set_projection(p);
+        }
         let config = BenchConfig {
             methods,
             counts,
@@ -605,6 +613,7 @@ fn run_bench<'py>(
             progress,
             frames_per_cell: frames,
             cull,
+            projection,
             ..Default::default()
         };
         // Every number in range before a device is opened or anything allocated.

@@ -11,7 +11,7 @@ from fields import eigen_field
 TOP_KEYS = {
     "tool", "device", "size", "threads", "cpus", "load_avg_1m", "frames_in_flight",
     "seconds_per_cell", "warmup_frames", "rounds", "rotation_period_s", "frames_per_cell",
-    "culling", "cull", "scene", "cells", "build", "machine", "date",
+    "culling", "cull", "projection", "scene", "cells", "build", "machine", "date",
 }
 DEVICE_KEYS = {"name", "type", "driver", "api", "api_path", "vendor_id", "device_id",
                "driver_version"}
@@ -57,3 +57,16 @@ def test_a_tensor_field_as_the_scene():
                          warmup_frames=0, size=(32, 32), rounds=1)
     assert s["scene"] == "arrays"
     assert [c["count"] for c in s["cells"]] == [drawn]
+
+
+def test_the_orthographic_camera():
+    s = glyphmarch.bench(methods=["sdf"], counts=[20], frames=2, warmup_frames=1,
+                         size=(48, 48), rounds=1, projection="orthographic")
+    assert s["projection"] == "orthographic"
+    evals, evecs = eigen_field((4, 3, 2))
+    field = dict(evals=evals, evecs=evecs)
+    t = glyphmarch.bench(methods=["sdf"], frames=2, warmup_frames=1, size=(48, 48),
+                         rounds=1, field=field, projection="orthographic")
+    assert t["projection"] == "orthographic"
+    assert glyphmarch.bench(methods=["sdf"], counts=[20], frames=2, warmup_frames=1,
+                            size=(48, 48), rounds=1)["projection"] == "perspective"

@@ -492,6 +492,10 @@ pub struct BenchArgs {
     /// Same as --cull none (kept for older scripts).
     #[arg(long, conflicts_with = "cull")]
     pub no_cull: bool,
+    /// perspective (default: the scene camera's) or orthographic, for the generated grids
+    /// and a --scene alike (README, "Camera convention").
+    #[arg(long)]
+    pub projection: Option<glyphmarch::scene::Projection>,
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -554,6 +558,10 @@ impl BenchArgs {
         }
         if let Some(d) = &self.device.device {
             a.extend(["--device".into(), d.clone()]);
+        }
+        // Only when given: builds from before the orthographic camera do not know it.
+        if let Some(p) = self.projection {
+            a.extend(["--projection".into(), p.name().into()]);
         }
         Ok(a)
     }

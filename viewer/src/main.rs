@@ -273,10 +273,13 @@ fn bench(a: &BenchArgs) -> Result<Outcome, Error> {
 /// The run the options describe: a scene (file, tensor field or both) or generated grids.
 fn bench_config(a: &BenchArgs) -> Result<BenchConfig, Error> {
     let scene = match a.scene.as_ref().or(a.field.source()) {
-        Some(name) => Some((
-            name.display().to_string(),
-            load_scene(a.scene.as_deref(), &a.field)?,
-        )),
+        Some(name) => {
+            let mut scene = load_scene(a.scene.as_deref(), &a.field)?;
+            if let Some(p) = a.projection {
+                scene.set_projection(p);
+            }
+            Some((name.display().to_string(), scene))
+        }
         None => None,
     };
     Ok(BenchConfig {
@@ -291,6 +294,7 @@ fn bench_config(a: &BenchArgs) -> Result<BenchConfig, Error> {
         progress: !a.quiet,
         frames_per_cell: a.frames,
         cull: a.culling(),
+        projection: a.projection,
         ..Default::default()
     })
 }

@@ -103,8 +103,13 @@ pub fn markdown_table(summary: &BenchSummary) -> String {
         Some(n) => format!("{n} frames per cell"),
         None => format!("{} s per cell", summary.seconds_per_cell),
     };
+    // Said only when it is not the paper's (perspective) camera.
+    let projection = match summary.projection.as_str() {
+        "perspective" => String::new(),
+        p => format!(", {p} camera"),
+    };
     let mut s = format!(
-        "Mean FPS (GPU ms p50 / p95) — {} ({}, {}), {}×{}, {per_cell}\n\n",
+        "Mean FPS (GPU ms p50 / p95) — {} ({}, {}), {}×{}, {per_cell}{projection}\n\n",
         summary.device.name,
         summary.device.kind,
         summary.device.driver,

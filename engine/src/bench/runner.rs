@@ -10,7 +10,9 @@ use serde::{Deserialize, Serialize};
 use super::stats::{summarize, Summary};
 use crate::error::{Error, Result};
 use crate::render::{Culling, Method, Proxy, Renderer};
-use crate::scene::{Camera, Scene, TensorGrid, ELLIPSOID_INSTANCE_BYTES, MAX_GENERATED_GLYPHS};
+use crate::scene::{
+    Camera, Projection, Scene, TensorGrid, ELLIPSOID_INSTANCE_BYTES, MAX_GENERATED_GLYPHS,
+};
 use crate::vk::frame::{FinishedFrame, FrameRing};
 use crate::vk::{Context, DeviceInfo};
 
@@ -55,6 +57,9 @@ pub struct BenchConfig {
     /// How glyphs are culled (frustum culling of bricks by default; none to measure what it
     /// saves; occlusion for GPU occlusion culling per glyph).
     pub cull: Culling,
+    /// The generated grids' projection (`None`: perspective); a user scene keeps its own
+    /// camera's (the command line sets it on the scene).
+    pub projection: Option<Projection>,
 }
 
 /// Defaults of the bench, the one place they are written (the CLI takes them from here).
@@ -86,6 +91,7 @@ impl Default for BenchConfig {
             progress: true,
             frames_per_cell: None,
             cull: Culling::Frustum,
+            projection: None,
         }
     }
 }
@@ -257,6 +263,10 @@ pub struct BenchSummary {
     /// How glyphs were culled: "none", "frustum" or "occlusion".
     #[serde(default = "frustum")]
     pub cull: String,
+    /// The camera's projection: "perspective" or "orthographic" (absent from summaries
+    /// written before the orthographic camera: perspective).
+    #[serde(default = "perspective")]
+    pub projection: String,
     /// The user scene's label, or the generated grid's description.
     pub scene: String,
     /// One per (count, method), counts outer, methods in the given order.
@@ -612,7 +622,7 @@ pub fn run(
     let mut cells_out = Vec::new();
     let mut frames_out = Vec::new();
     for count in counts {
-        let generated;
+        let mut generated;
         let scene = match &config.scene {
             Some((_, s)) => s,
             None => {
@@ -623,6 +633,9 @@ pub fn run(
                     scale: 0.9,
                     center: DVec3::ZERO,
                 });
+                if let Some(p) = config.projection {
+                    generated.set_projection(p);
+                }
                 &generated
             }
         };
@@ -669,6 +682,12 @@ fn bench_summary(
         frames_per_cell: config.frames_per_cell,
         culling: config.cull != Culling::None,
         cull: config.cull.name().into(),
+        projection: match &config.scene {
+            Some((_, s)) => s.camera_or_default().projection,
+            None => config.projection.unwrap_or_default(),
+        }
+        .name()
+        .into(),
         scene: match &config.scene {
             Some((label, _)) => label.clone(),
             None => format!("tensor_grid seed {} spacing 1 scale 0.9", config.seed),
@@ -683,6 +702,10 @@ fn bench_summary(
 
 fn frustum() -> String {
     Culling::Frustum.name().into()
+}
+
+fn perspective() -> String {
+    Projection::Perspective.name().into()
 }
 
 fn yes() -> bool {
