@@ -42,10 +42,7 @@ const FIELD_KEYS: [&str; 22] = [
 ];
 
 /// `d[key]` extracted as `T`; `None` when missing or `None`.
-fn get<'py, T: FromPyObjectOwned<'py>>(
-    d: &Bound<'py, PyDict>,
-    key: &str,
-) -> PyResult<Option<T>> {
+fn get<'py, T: FromPyObjectOwned<'py>>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Option<T>> {
     match d.get_item(key)? {
         None => Ok(None),
         Some(v) if v.is_none() => Ok(None),
@@ -57,10 +54,7 @@ fn get<'py, T: FromPyObjectOwned<'py>>(
 }
 
 /// `d[key]` parsed with the command line's parser of that option (`"z:15"`, `"max:0.8"`, …).
-fn parsed<'py, T: FromStr<Err = String>>(
-    d: &Bound<'py, PyDict>,
-    key: &str,
-) -> PyResult<Option<T>> {
+fn parsed<'py, T: FromStr<Err = String>>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Option<T>> {
     match get::<String>(d, key)? {
         None => Ok(None),
         Some(s) => s.parse().map(Some).map_err(|m| input_error(d.py(), m)),
