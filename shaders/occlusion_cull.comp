@@ -124,13 +124,13 @@ void main() {
                 }
             }
             // Reversed-Z depth of the shape's nearest point (a little nearer, for rounding;
-            // orthographic: the affine depth of the matrix's row 2, as frame.glsl's ortho_depth).
+            // orthographic: config.glsl's affine depth, 1e-5 of the depth range per unit of
+            // depth nearer).
             float nearest;
             if (ORTHOGRAPHIC == 1u) {
-                vec4 row2 = vec4(vp[0][2], vp[1][2], vp[2][2], vp[3][2]);
-                float z_near = z - extent_f;
-                nearest = dot(row2.xyz, f) * z_near + dot(row2.xyz, eye_near.xyz) + row2.w
-                          + 1e-5 * length(row2.xyz) * max(abs(z), extent_f);
+                float slope = length(vec3(vp[0][2], vp[1][2], vp[2][2]));  // 1/(far − near)
+                nearest = ortho_depth_of(vp, eye_near.xyz, f, z - extent_f)
+                          + 1e-5 * slope * max(abs(z), extent_f);
             } else {
                 nearest = near / ((z - extent_f) * (1.0 - 1e-5));
             }

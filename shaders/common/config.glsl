@@ -17,4 +17,12 @@ const float BOX_MARGIN = 1.02;
 // pipeline compiles to the same code as before the orthographic camera existed.
 layout(constant_id = 100) const uint ORTHOGRAPHIC = 0u;
 
+// Orthographic reversed-Z depth of view depth z (engine: scene::camera::DepthMap):
+// (far − z)/(far − near), read from the view-projection `vp`'s depth row a·p + b (a = −f/(far −
+// near)), with the eye and the unit view direction f as the frame gives them.
+float ortho_depth_of(mat4 vp, vec3 eye, vec3 f, float z) {
+    vec4 row2 = vec4(vp[0][2], vp[1][2], vp[2][2], vp[3][2]);
+    return dot(row2.xyz, f) * z + dot(row2.xyz, eye) + row2.w;
+}
+
 #endif

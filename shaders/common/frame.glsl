@@ -38,11 +38,8 @@ float size_on_screen_px(vec3 radii, vec3 eye_local) {
     return r * frame.pixels_per_unit / max(length(eye_local), 1e-30);
 }
 
-// Orthographic reversed-Z depth of view depth z (engine: scene::camera::DepthMap):
-// (far − z)/(far − near), read from the matrix's depth row a·(p − eye) + b with a = −f/(far − near).
+// Orthographic reversed-Z depth of view depth z, for this frame (config.glsl).
 float ortho_depth(float z) {
-    vec4 row2 = vec4(frame.view_proj[0][2], frame.view_proj[1][2], frame.view_proj[2][2],
-                     frame.view_proj[3][2]);
-    return dot(row2.xyz, frame.forward) * z + dot(row2.xyz, frame.eye_near.xyz) + row2.w;
+    return ortho_depth_of(frame.view_proj, frame.eye_near.xyz, frame.forward, z);
 }
 
