@@ -28,7 +28,11 @@ void main() {
     if (s < 0.0) discard;
     vec3 p = ray.start + s * ray.dir;
     vec3 n = p * inv_r * inv_r;  // normal: inverse transpose of Λ applied to the sphere's
-    out_color = vec4(shade(v_color, normalize(n), -ray.dir), 1.0);
+    vec3 color = shade(v_color, normalize(n), -ray.dir);
+#ifdef EFFECT_MAPS
+    color = apply_effects(color, v_glyph, p * inv_r, normalize(n));
+#endif
+    out_color = vec4(color, 1.0);
     gl_FragDepth = ray_depth(ray, ray.t_start + s);
 #ifdef DEBUG_OUTPUTS
     out_debug = debug_output(normalize(v_to_world * n), 0.0, max(max(v_radii.x, v_radii.y), v_radii.z));

@@ -28,7 +28,13 @@ layout(location = 2) flat out vec3 v_radii;
 layout(location = 3) flat out vec3 v_color;
 layout(location = 4) flat out vec3 v_forward_local;
 layout(location = 5) flat out uint v_inside;
-layout(location = 10) flat out float v_size_px;  // largest radius on screen, pixels
+layout(location = 10) flat out float v_size_px;
+#ifdef EFFECT_MAPS
+layout(location = 11) flat out uint v_glyph;  // the record's index: its effect map
+#endif
+#ifdef EFFECT_SHADOWS
+layout(location = 12) flat out vec4 v_light_local;  // the light, glyph frame (w: penumbra k)
+#endif  // largest radius on screen, pixels
 #ifdef DEBUG_OUTPUTS
 layout(location = 6) flat out mat3 v_to_world;  // glyph frame -> world, for debug normals
 #endif
@@ -67,6 +73,13 @@ void main() {
     v_forward_local = forward_local;
     v_inside = inside ? 1u : 0u;
     v_size_px = size_on_screen_px(radii, eye_local);
+#ifdef EFFECT_MAPS
+    v_glyph = gl_InstanceIndex;
+#endif
+#ifdef EFFECT_SHADOWS
+    vec4 light = effect_light(frame.effect_maps);
+    v_light_local = vec4(transpose(R) * light.xyz, light.w);
+#endif
 #ifdef DEBUG_OUTPUTS
     v_to_world = R;
 #endif

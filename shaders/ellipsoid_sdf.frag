@@ -134,7 +134,11 @@ void main() {
             sdf_unit(p + vec3(0, 0, h), inv_r) - sdf_unit(p - vec3(0, 0, h), inv_r));
     }
     // Lighting needs only angles, which the glyph frame's rotation preserves.
-    out_color = vec4(shade(v_color, normalize(n), -dir), 1.0);
+    vec3 color = shade(v_color, normalize(n), -dir);
+#ifdef EFFECT_MAPS
+    color = apply_effects(color, v_glyph, q, normalize(n));
+#endif
+    out_color = vec4(color, 1.0);
     gl_FragDepth = ray_depth(ray, t);
 #ifdef DEBUG_OUTPUTS
     out_debug = debug_output(normalize(v_to_world * n), float(steps), max(max(v_radii.x, v_radii.y), v_radii.z));

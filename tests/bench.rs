@@ -219,6 +219,62 @@ fn bench_with_the_orthographic_camera() {
     assert_ne!(covered(&ortho), covered(&persp));
 }
 
+/// `--effects ao` draws every cell with ambient occlusion and says so in summary.json and
+/// table.md; a run without says "none" and nothing.
+#[test]
+fn bench_with_effects() {
+    let run = |name: &str, extra: &[&str]| {
+        let dir = fresh_output_dir(name);
+        let out = binary::bin()
+            .args([
+                "bench",
+                "--methods",
+                "sdf,analytic",
+                "--counts",
+                "64",
+                "--frames",
+                "2",
+            ])
+            .args([
+                "--warmup-frames",
+                "1",
+                "--size",
+                "96x80",
+                "--quiet",
+                "--validation",
+            ])
+            .args(extra)
+            .arg("--out")
+            .arg(&dir)
+            .output()
+            .unwrap();
+        binary::assert_succeeded(&out);
+        let table = std::fs::read_to_string(dir.join("table.md")).unwrap();
+        (common::read_json(&dir.join("summary.json")), table)
+    };
+    let (with, table) = run("bench-effects", &["--effects", "ao,shadows"]);
+    assert_eq!(with["effects"], "ao,shadows");
+    assert!(table.contains("effects ao,shadows"), "{table}");
+    let (without, table) = run("bench-no-effects", &[]);
+    assert_eq!(without["effects"], "none");
+    assert!(!table.contains("effects"), "{table}");
+    let failing = binary::bin()
+        .args([
+            "bench",
+            "--methods",
+            "poly100",
+            "--counts",
+            "64",
+            "--frames",
+            "2",
+        ])
+        .args(["--effects", "ao", "--quiet", "--out"])
+        .arg(fresh_output_dir("bench-effects-poly"))
+        .output()
+        .unwrap();
+    binary::assert_fails_with(&failing, "applies to the sdf and analytic");
+}
+
 #[test]
 fn poly724_and_sdf_agree_on_coverage() {
     let scene = Scene::from_json(

@@ -322,3 +322,50 @@ fn srgb_encoding_is_the_transfer_function_of_the_linear_image() {
     }
     assert!(changed > 100, "the glyph's colours changed ({changed})");
 }
+
+/// `--effects` and `--light` (README, "Effects"): bad lists, methods without effects,
+/// occlusion culling and bad light directions get errors naming the problem; a good request
+/// renders and changes the picture.
+#[test]
+fn effects_options_are_checked() {
+    let cases: [(&[&str], &str); 7] = [
+        (&["--effects", "aa"], "antialiasing is not implemented yet"),
+        (&["--effects", "fog"], "unknown effect \"fog\""),
+        (&["--effects", "ao,map=1"], "map resolution"),
+        (
+            &["--effects", "ao", "--method", "poly100"],
+            "applies to the sdf and analytic",
+        ),
+        (
+            &["--effects", "ao", "--cull", "occlusion"],
+            "--cull occlusion",
+        ),
+        (
+            &["--effects", "shadows", "--light", "0,0,0"],
+            "non-zero direction",
+        ),
+        (&["--effects", "shadows", "--light", "1,2"], "three numbers"),
+    ];
+    for (k, (extra, needle)) in cases.iter().enumerate() {
+        assert_fails_with(&render(GOOD, &format!("effects_bad{k}"), extra), needle);
+    }
+    let bad_light = GOOD.replace(
+        r#""size": [64, 64],"#,
+        r#""size": [64, 64], "light": [0, 0, 0],"#,
+    );
+    assert_fails_with(&render(&bad_light, "effects_bad_light", &[]), "light");
+    let two = r#"{"camera": {"eye": [0, 1, 9], "target": [0, 0, 0]}, "size": [64, 64],
+      "light": [0, 1, 0.3],
+      "glyphs": [{"type": "ellipsoid", "center": [0, 0, 0], "axes": [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+                  "radii": [1.5, 0.3, 1.0]},
+                 {"type": "ellipsoid", "center": [0, 0.9, 0], "axes": [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+                  "radii": [0.6, 0.5, 0.6]}]}"#;
+    let read = |name: &str| std::fs::read(output_dir("cli").join(format!("{name}.png"))).unwrap();
+    for (name, extra) in [
+        ("effects_none", &[][..]),
+        ("effects_both", &["--effects", "ao,shadows"][..]),
+    ] {
+        binary::assert_succeeded(&render(two, name, extra));
+    }
+    assert_ne!(read("effects_none"), read("effects_both"));
+}

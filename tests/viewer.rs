@@ -756,3 +756,76 @@ fn losing_the_display_mid_run_exits_1() {
         "no message about the lost display: {seen}"
     );
 }
+
+/// Keys `a` and `h` toggle ambient occlusion and shadows: the window then shows what
+/// `render --effects ao,shadows` draws; switching to a method without effects turns them off
+/// (said on stderr), and `--effects` starts with them.
+#[test]
+fn keys_toggle_effects() {
+    let x = Xvfb::start();
+    let dir = output_dir("viewer/effects");
+    let scene = grid_scene(&dir);
+    remove_screenshots(&dir);
+    let mut cmd = x.command();
+    cmd.current_dir(&dir)
+        .arg("view")
+        .arg(&scene)
+        .args(["--method", "sdf", "--size", "320x240"])
+        .args(["--script-keys", "a,h,s,1,a,4,s", "--validation"]);
+    let stderr = assert_clean_run(&run(cmd));
+    assert!(stderr.contains("effects: ao (maps built in"), "{stderr}");
+    assert!(
+        stderr.contains("effects: ao,shadows (maps built in"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("effects: off (poly100 has none"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("effects: poly100 has none"), "{stderr}");
+    let with_shot = read_png(&dir.join("glyphmarch-view-000.png"));
+    let without_shot = read_png(&dir.join("glyphmarch-view-001.png"));
+    let render = |args: &[&str], out: &str| {
+        let out = dir.join(out);
+        let mut cmd = bin();
+        cmd.arg("render")
+            .arg(&scene)
+            .args(["--method", "sdf", "--size", "320x240", "--validation"])
+            .args(args)
+            .arg("--out")
+            .arg(&out);
+        assert_clean_run(&run(cmd));
+        read_png(&out)
+    };
+    let with = render(&["--effects", "ao,shadows"], "render_effects.png");
+    let without = render(&[], "render_plain.png");
+    let mean_diff = |a: &Png, b: &Png| -> f64 {
+        let s: f64 = a
+            .rgba
+            .iter()
+            .zip(&b.rgba)
+            .map(|(x, y)| (*x as f64 - *y as f64).abs())
+            .sum();
+        s / a.rgba.len() as f64
+    };
+    assert!(
+        mean_diff(&with, &without) > 0.5,
+        "the effects change the picture"
+    );
+    assert!(
+        mean_diff(&with_shot, &with) < 0.05,
+        "{}",
+        mean_diff(&with_shot, &with)
+    );
+    assert!(mean_diff(&without_shot, &without) < 0.05);
+    // Started with them from the command line.
+    let shot = dir.join("start_effects.png");
+    let mut cmd = x.command();
+    cmd.arg("view")
+        .arg(&scene)
+        .args(["--method", "sdf", "--size", "320x240", "--frames", "4"])
+        .args(["--effects", "ao,shadows", "--validation", "--screenshot"])
+        .arg(&shot);
+    assert_clean_run(&run(cmd));
+    assert!(mean_diff(&read_png(&shot), &with) < 0.05);
+}

@@ -43,6 +43,26 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
             with(&[("QUAD_PROXY", "1"), ("QUAD_BOUNDS_BOX", "1")]),
         );
         add(&["cone_box.vert", "cone_sdf.frag"], with(&[]));
+        // Ambient occlusion and shadows (render/effect_maps.rs), read by the sdf and analytic
+        // proxies, each subset of the two.
+        let effect_sets: [&[(&'static str, &'static str)]; 3] = [
+            &[("EFFECT_MAPS", "1"), ("EFFECT_AO", "1")],
+            &[("EFFECT_MAPS", "1"), ("EFFECT_SHADOWS", "1")],
+            &[
+                ("EFFECT_MAPS", "1"),
+                ("EFFECT_AO", "1"),
+                ("EFFECT_SHADOWS", "1"),
+            ],
+        ];
+        for effects in effect_sets {
+            let files = ["ellipsoid_sdf.frag", "ellipsoid_analytic.frag"];
+            add(&["ellipsoid_box.vert"], with(effects));
+            add(&files, with(effects));
+            let mut quad = with(effects);
+            quad.push(("QUAD_PROXY", "1"));
+            add(&["ellipsoid_quad.vert"], quad.clone());
+            add(&files, quad);
+        }
         // The compute splat (render/splat.rs): its march, the resolve pass, and the raster half
         // for the glyphs too large to splat, in quads.
         let marches: [(&str, Vec<(&'static str, &'static str)>); 3] = [
@@ -82,6 +102,8 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
     // Occlusion culling (render/occlusion.rs).
     out.push(("occlusion_cull.comp", Vec::new()));
     out.push(("depth_pyramid.comp", Vec::new()));
+    // The effect maps, once per scene (render/effect_maps.rs).
+    out.push(("effect_maps.comp", Vec::new()));
     out
 }
 

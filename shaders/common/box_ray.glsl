@@ -8,6 +8,12 @@ layout(location = 2) flat in vec3 v_radii;
 layout(location = 3) flat in vec3 v_color;
 layout(location = 4) flat in vec3 v_forward_local; // view direction, glyph frame
 layout(location = 5) flat in uint v_inside;      // 1: box mirrored / quad cut by the near plane
+#ifdef EFFECT_MAPS
+layout(location = 11) flat in uint v_glyph;      // the record's index: its effect map
+#endif
+#ifdef EFFECT_SHADOWS
+layout(location = 12) flat in vec4 v_light_local; // the light, glyph frame (w: penumbra k)
+#endif
 #ifdef DEBUG_OUTPUTS
 layout(location = 6) flat in mat3 v_to_world;
 layout(location = 1) out vec4 out_debug;         // see debug_output()
@@ -117,3 +123,26 @@ float ray_depth(BoxRay r, float t) {
     if (ORTHOGRAPHIC == 1u) return ortho_depth(t);
     return frame.eye_near.w / (t * r.cos_view);
 }
+
+#ifdef EFFECT_MAPS
+// The shaded colour c of glyph `glyph` at unit-frame direction u, unit normal n (glyph frame),
+// with the effects the pipeline was built for (EFFECT_AO, EFFECT_SHADOWS), still distinct from
+// the background (shading.glsl). v_light_local: the light in the glyph's frame.
+vec3 apply_effects(vec3 c, uint glyph, vec3 u, vec3 n) {
+#ifdef EFFECT_AO
+    const bool ao = true;
+#else
+    const bool ao = false;
+#endif
+#ifdef EFFECT_SHADOWS
+    const bool shadows = true;
+    vec4 light = v_light_local;
+#else
+    const bool shadows = false;
+    vec4 light = vec4(0.0);
+#endif
+    float f = effect_factor(frame.effect_maps, frame.effect_map_n, glyph, normalize(u), n, light,
+                            ao, shadows);
+    return distinct_from_background(c * f);
+}
+#endif

@@ -6,6 +6,9 @@
 #include "common/glyph.glsl"
 #include "common/splat.glsl"
 #endif
+#ifdef EFFECT_MAPS
+#include "common/effects.glsl"
+#endif
 layout(push_constant) uniform Frame {
     mat4 view_proj;   // reversed-Z: depth = near / view depth (orthographic: see ortho_depth)
     vec4 eye_near;    // xyz eye, w near-plane distance
@@ -15,6 +18,10 @@ layout(push_constant) uniform Frame {
 #ifdef SPLAT_PARAMS
     Instances splat_instances;  // the compute visibility path's records
     RasterList splat_raster;    // and the glyphs it left to the raster half
+#endif
+#ifdef EFFECT_MAPS
+    EffectMaps effect_maps;     // every glyph's AO/shadow map (engine: render::effect_maps)
+    uint effect_map_n;          // their resolution
 #endif
 } frame;
 

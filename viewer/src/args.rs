@@ -241,6 +241,51 @@ pub struct CullArgs {
     pub cull: CullArg,
 }
 
+/// `--effects` and `--light`, shared by `render`, `view`, `accuracy` and `bench` (README,
+/// "Effects").
+#[derive(Args, Clone, Default)]
+pub struct EffectsArgs {
+    /// Shading effects, comma-separated: ao (ambient occlusion by the neighbouring glyphs),
+    /// shadows (soft shadows from one directional light), map=N (each glyph's precomputed
+    /// map: (N+1)² samples; default 12), or none. For the sdf and analytic methods.
+    #[arg(long, value_parser = parse_effects)]
+    pub effects: Option<glyphmarch::scene::effects::Effects>,
+    /// The direction towards the light of --effects shadows, world X,Y,Z (default: the
+    /// scene's `light`, else over the initial camera's left shoulder).
+    #[arg(long, value_parser = parse_light, allow_hyphen_values = true)]
+    pub light: Option<glam::DVec3>,
+}
+
+impl EffectsArgs {
+    /// The effects asked for (none by default).
+    pub fn effects(&self) -> glyphmarch::scene::effects::Effects {
+        self.effects.unwrap_or_default()
+    }
+
+    /// Puts `--light` on the scene.
+    pub fn apply(&self, scene: &mut glyphmarch::Scene) {
+        if let Some(l) = self.light {
+            scene.light = Some(l);
+        }
+    }
+}
+
+fn parse_effects(s: &str) -> Result<glyphmarch::scene::effects::Effects, String> {
+    glyphmarch::scene::effects::Effects::parse(s).map_err(|e| e.to_string())
+}
+
+fn parse_light(s: &str) -> Result<glam::DVec3, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("{s:?}: give three numbers X,Y,Z"))?;
+    let [x, y, z] = v[..] else {
+        return Err(format!("{s:?}: give three numbers X,Y,Z"));
+    };
+    glyphmarch::scene::effects::check_light("--light", [x, y, z]).map_err(|e| e.to_string())
+}
+
 /// The perf gate's strictness, shared by `bench --compare/--ab` and `compare`.
 #[derive(Args, Clone)]
 pub struct GateArgs {
@@ -278,6 +323,8 @@ pub struct RenderArgs {
     /// Draw orientation letters (R/L, A/P, S/I) at the image's edges.
     #[arg(long)]
     pub labels: bool,
+    #[command(flatten)]
+    pub effects: EffectsArgs,
     /// How the PNG stores colour: linear (the rendered values, for measurement; default) or
     /// srgb (sRGB-encoded with the sRGB chunk, for looking at).
     #[arg(long, value_enum, default_value_t = Encoding::Linear)]
@@ -388,6 +435,9 @@ pub struct ViewArgs {
     /// Start with the orientation letters (R/L, A/P, S/I) at the window's edges (key l).
     #[arg(long)]
     pub labels: bool,
+    /// Start with these effects (keys a and h toggle ambient occlusion and shadows).
+    #[command(flatten)]
+    pub effects: EffectsArgs,
     /// Test aid: resize the window through a fixed sequence (incl. zero size) while running,
     /// N times over (`--script-resizes` alone: once).
     #[arg(long, hide = true, num_args = 0..=1, default_missing_value = "1", default_value = "0",
@@ -423,6 +473,10 @@ pub struct AccuracyArgs {
     /// Frames timed per method for gpu_ms_p50.
     #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub timing_frames: u32,
+    /// Also measure each effect (for the methods that have them): its error per pixel against
+    /// the CPU's exact reference and its GPU time.
+    #[command(flatten)]
+    pub effects: EffectsArgs,
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -496,6 +550,9 @@ pub struct BenchArgs {
     /// and a --scene alike (README, "Camera convention").
     #[arg(long)]
     pub projection: Option<glyphmarch::scene::Projection>,
+    /// Every cell with these effects (the maps computed once per scene, before timing).
+    #[command(flatten)]
+    pub effects: EffectsArgs,
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -562,6 +619,13 @@ impl BenchArgs {
         // Only when given: builds from before the orthographic camera do not know it.
         if let Some(p) = self.projection {
             a.extend(["--projection".into(), p.name().into()]);
+        }
+        // The same: builds from before the effects do not know these.
+        if let Some(e) = self.effects.effects.filter(|e| e.any()) {
+            a.extend(["--effects".into(), e.to_string()]);
+        }
+        if let Some(l) = self.effects.light {
+            a.extend(["--light".into(), format!("{},{},{}", l.x, l.y, l.z)]);
         }
         Ok(a)
     }

@@ -90,6 +90,7 @@ fn render(a: &RenderArgs) -> Result<Outcome, Error> {
     check_output_dir(&a.out)?;
     let mut scene = load_scene(a.scene.scene.as_deref(), &a.scene.field)?;
     a.viewpoint.apply(&mut scene);
+    a.effects.apply(&mut scene);
     let size = a
         .size
         .map(|s| s.0)
@@ -99,6 +100,7 @@ fn render(a: &RenderArgs) -> Result<Outcome, Error> {
     let mut renderer = Renderer::new(&ctx, &scene, size)?;
     renderer.set_culling(a.cull.cull.0)?;
     renderer.set_orientation_labels(a.labels)?;
+    renderer.set_effects(&scene, a.effects.effects())?;
     let camera = scene.camera_or_default();
     let image = renderer.render(method, &camera)?;
     image.save_png_encoded(&a.out, a.encoding.into())?;
@@ -135,6 +137,7 @@ fn view(a: ViewArgs) -> Result<Outcome, Error> {
         None => load_scene(a.scene.as_deref(), &a.field)?,
     };
     a.viewpoint.apply(&mut scene);
+    a.effects.apply(&mut scene);
     let size = a
         .size
         .map(|s| s.0)
@@ -151,6 +154,7 @@ fn view(a: ViewArgs) -> Result<Outcome, Error> {
         screenshot: a.screenshot,
         rotate: a.rotate || preset.is_some(),
         labels: a.labels,
+        effects: a.effects.effects(),
         cull: a.cull.cull.0,
         script_resizes: a.script_resizes,
         script_keys: a.script_keys,
@@ -163,6 +167,7 @@ fn view(a: ViewArgs) -> Result<Outcome, Error> {
 fn accuracy(a: &AccuracyArgs) -> Result<Outcome, Error> {
     let mut scene = Scene::load(&a.scene)?;
     a.viewpoint.apply(&mut scene);
+    a.effects.apply(&mut scene);
     let config = AccuracyConfig {
         methods: a
             .methods
@@ -178,6 +183,7 @@ fn accuracy(a: &AccuracyArgs) -> Result<Outcome, Error> {
             .unwrap_or(glyphmarch::scene::DEFAULT_SIZE),
         truth: a.truth.into(),
         timing_frames: a.timing_frames,
+        effects: a.effects.effects(),
     };
     let ctx = open(&a.device)?;
     let rows = accuracy::run(&ctx, &scene, &config, &mut |line| {
@@ -278,6 +284,7 @@ fn bench_config(a: &BenchArgs) -> Result<BenchConfig, Error> {
             if let Some(p) = a.projection {
                 scene.set_projection(p);
             }
+            a.effects.apply(&mut scene);
             Some((name.display().to_string(), scene))
         }
         None => None,
@@ -295,6 +302,8 @@ fn bench_config(a: &BenchArgs) -> Result<BenchConfig, Error> {
         frames_per_cell: a.frames,
         cull: a.culling(),
         projection: a.projection,
+        effects: a.effects.effects(),
+        light: a.effects.light,
         ..Default::default()
     })
 }

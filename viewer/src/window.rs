@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 use glyphmarch::bench::stats::summarize;
 use glyphmarch::present::{FrameReport, Presenter, Skip};
 use glyphmarch::render::{Proxy, SdfSettings};
+use glyphmarch::scene::effects::Effects;
 use glyphmarch::scene::Projection;
 use glyphmarch::vk::surface::{self, PresentMode, Surface};
 use glyphmarch::{Camera, Context, ContextOptions, Error, Method, RenderedImage, Renderer, Scene};
@@ -71,6 +72,8 @@ pub struct ViewOptions {
     pub rotate: bool,
     /// Orientation letters from the first frame.
     pub labels: bool,
+    /// Effects from the first frame (keys a, h).
+    pub effects: Effects,
     pub cull: glyphmarch::render::Culling,
     /// How many times to run the scripted resize sequence (0: never).
     pub script_resizes: u32,
@@ -121,11 +124,14 @@ pub enum Action {
     ToggleRotation,
     ToggleLabels,
     ToggleProjection,
+    ToggleAo,
+    ToggleShadows,
     Screenshot,
     Quit,
 }
 
-/// The action of a key by name: `1`–`5`, `c`, `r`, `l`, `o`, `s` (any case), `esc`/`escape`.
+/// The action of a key by name: `1`–`5`, `c`, `r`, `l`, `o`, `a`, `h`, `s` (any case),
+/// `esc`/`escape`.
 pub fn action_for_name(name: &str) -> Option<Action> {
     Some(match name.to_ascii_lowercase().as_str() {
         "1" => Action::Method(Method::Poly(100)),
@@ -137,6 +143,8 @@ pub fn action_for_name(name: &str) -> Option<Action> {
         "r" => Action::ToggleRotation,
         "l" => Action::ToggleLabels,
         "o" => Action::ToggleProjection,
+        "a" => Action::ToggleAo,
+        "h" => Action::ToggleShadows,
         "s" => Action::Screenshot,
         "esc" | "escape" => Action::Quit,
         _ => return None,
@@ -364,6 +372,15 @@ impl Viewer {
         let mut renderer = Renderer::new(&ctx, &self.options.scene, (w, h))?;
         renderer.set_culling(self.options.cull)?;
         renderer.set_orientation_labels(self.options.labels)?;
+        if self.options.effects.any() {
+            if !Renderer::has_effects(self.controls.method) {
+                return Err(Error::Usage(format!(
+                    "--effects {} applies to the sdf and analytic methods, not {}",
+                    self.options.effects, self.controls.method
+                )));
+            }
+            renderer.set_effects(&self.options.scene, self.options.effects)?;
+        }
         renderer.prepare(self.controls.method)?;
         let presenter = Presenter::new(&ctx, surface, self.options.present, self.window.size, 2)?;
         eprintln!(
@@ -401,6 +418,12 @@ impl Viewer {
         match action {
             Action::Method(m) => {
                 self.controls.method = m;
+                if run.renderer.effects().any() && !Renderer::has_effects(m) {
+                    run.ctx.wait_idle()?;
+                    run.renderer
+                        .set_effects(&self.options.scene, Effects::NONE)?;
+                    eprintln!("effects: off ({m} has none; they apply to sdf and analytic)");
+                }
                 run.renderer.prepare(m)?;
                 eprintln!(
                     "method {m}; pipelines built: {}",
@@ -441,6 +464,29 @@ impl Viewer {
                 let orbit = &mut self.controls.orbit;
                 orbit.camera = orbit.camera.with_projection(projection);
                 eprintln!("projection: {}", projection.name());
+            }
+            Action::ToggleAo | Action::ToggleShadows => {
+                if !Renderer::has_effects(self.controls.method) {
+                    eprintln!(
+                        "effects: {} has none (they apply to sdf and analytic)",
+                        self.controls.method
+                    );
+                    return Ok(());
+                }
+                let mut effects = run.renderer.effects();
+                match action {
+                    Action::ToggleAo => effects.ao = !effects.ao,
+                    _ => effects.shadows = !effects.shadows,
+                }
+                // The maps are rebuilt: frames in flight must be done with the old ones.
+                run.ctx.wait_idle()?;
+                let start = std::time::Instant::now();
+                run.renderer.set_effects(&self.options.scene, effects)?;
+                run.renderer.prepare(self.controls.method)?;
+                eprintln!(
+                    "effects: {effects} (maps built in {:.0} ms)",
+                    start.elapsed().as_secs_f64() * 1e3
+                );
             }
             Action::Screenshot => self.screenshots.requested = true,
             Action::Quit => event_loop.exit(),

@@ -2,6 +2,7 @@
 //! compared with the exact image (coverage, depth, normals), with its marching steps and its
 //! GPU frame time.
 
+pub mod effects;
 pub mod exact;
 #[cfg(feature = "reports")]
 pub mod report;
@@ -14,6 +15,7 @@ use serde::Serialize;
 use crate::bench::stats::summarize;
 use crate::error::{Error, Result};
 use crate::render::{Attachments, Method, RenderedImage, Renderer};
+use crate::scene::effects::Effects;
 use crate::scene::{Camera, Scene};
 use crate::vk::frame::FrameRing;
 use crate::vk::Context;
@@ -103,6 +105,30 @@ pub struct AccuracyRow {
     /// Where, with what and when it was measured (fields of the row itself in the JSON).
     #[serde(flatten)]
     pub provenance: Provenance,
+    /// With `--effects`, for the methods that have them: each effect's error against the
+    /// CPU's exact reference and its cost.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub effects: Vec<EffectRow>,
+}
+
+/// One effect of one `accuracy` row (README, "Effects").
+#[derive(Debug, Clone, Serialize)]
+pub struct EffectRow {
+    /// `ao` or `shadows`.
+    pub effect: String,
+    /// The map resolution N.
+    pub map: u32,
+    /// Per pixel, the largest channel difference from the exact reference, in 1/255 of the
+    /// linear output (effects::effect_error).
+    pub err_255: MeanP99,
+    /// Pixels compared.
+    pub pixels: usize,
+    /// Median GPU frame time with the effect, ms (the row's `gpu_ms_p50` is without it).
+    pub gpu_ms_p50: Option<f64>,
+    /// Wall time to build the maps once (neighbour lists and the compute pass), ms.
+    pub maps_ms: f64,
+    /// Bytes of the maps on the device.
+    pub maps_bytes: u64,
 }
 
 /// The device ids, machine, build and date of an `accuracy.json` row (as `summary.json` has
@@ -133,6 +159,8 @@ pub struct AccuracyConfig {
     pub truth: Truth,
     /// Frames timed per method for `gpu_ms_p50` (0: no timing).
     pub timing_frames: u32,
+    /// Effects to measure beside each method that has them (none: today's rows).
+    pub effects: Effects,
 }
 
 /// The reference every method is compared with, per pixel.
@@ -286,6 +314,7 @@ pub fn compare(
         truth: reference.truth.label().into(),
         device: String::new(),
         provenance: Provenance::default(),
+        effects: Vec::new(),
     }
 }
 
@@ -369,6 +398,41 @@ pub fn run(
         build: Some(crate::bench::runner::BuildInfo::current()),
         date: String::new(),
     };
+    // Each effect alone, its exact factors computed once (the CPU reference, f64).
+    let mut effect_refs = Vec::new();
+    let map = config.effects.map;
+    let alone = [
+        (
+            config.effects.ao,
+            Effects {
+                ao: true,
+                shadows: false,
+                map,
+            },
+        ),
+        (
+            config.effects.shadows,
+            Effects {
+                ao: false,
+                shadows: true,
+                map,
+            },
+        ),
+    ];
+    for (on, effect) in alone {
+        if !on {
+            continue;
+        }
+        let name = if effect.ao {
+            "ambient occlusion"
+        } else {
+            "shadows"
+        };
+        progress(&format!("exact {name} of every pixel at {w}×{h}…"));
+        let near = renderer.near_plane(&camera);
+        let factors = effects::factor_image(scene, &camera, config.size, near, effect);
+        effect_refs.push((effect, factors));
+    }
     let mut rows = Vec::new();
     for (name, method) in &config.methods {
         let method = *method;
@@ -376,6 +440,31 @@ pub fn run(
         let mut row = compare(method, &img, &reference, scene.background, &eye_dirs);
         row.method = name.clone();
         row.gpu_ms_p50 = time_method(ctx, &mut renderer, method, &camera, config.timing_frames)?;
+        if matches!(method, Method::Sdf(_) | Method::Analytic(_)) {
+            for (effect, factors) in &effect_refs {
+                renderer.set_effects(scene, Effects::NONE)?;
+                let without = renderer.render(method, &camera)?;
+                let start = std::time::Instant::now();
+                renderer.set_effects(scene, *effect)?;
+                let maps_ms = start.elapsed().as_secs_f64() * 1e3;
+                let with = renderer.render(method, &camera)?;
+                let (err_255, pixels) =
+                    effects::effect_error(&with, &without, factors, scene.background);
+                let gpu_ms_p50 =
+                    time_method(ctx, &mut renderer, method, &camera, config.timing_frames)?;
+                let maps = renderer.effect_maps();
+                row.effects.push(EffectRow {
+                    effect: if effect.ao { "ao" } else { "shadows" }.into(),
+                    map: effect.map_resolution(),
+                    err_255,
+                    pixels,
+                    gpu_ms_p50,
+                    maps_ms,
+                    maps_bytes: maps.map_or(0, |m| m.bytes()),
+                });
+                renderer.set_effects(scene, Effects::NONE)?;
+            }
+        }
         row.device = ctx.info.name.clone();
         row.provenance = Provenance {
             date: crate::bench::machine::iso8601_now(),

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::AccuracyRow;
+use super::{AccuracyRow, EffectRow};
 use crate::error::{Error, Result};
 use crate::files::{write_atomic, write_atomic_with};
 
@@ -21,7 +21,7 @@ pub fn write_all(dir: &Path, rows: &[AccuracyRow]) -> Result<()> {
     write_pareto(&dir.join("pareto.svg"), rows)
 }
 
-const COLUMNS: [&str; 17] = [
+const COLUMNS: [&str; 23] = [
     "method",
     "setting",
     "iou",
@@ -39,6 +39,13 @@ const COLUMNS: [&str; 17] = [
     "coverage_err",
     "truth",
     "device",
+    // Appended with the effects (empty without `--effects`).
+    "ao_err_mean_255",
+    "ao_err_p99_255",
+    "ao_gpu_ms_p50",
+    "shadows_err_mean_255",
+    "shadows_err_p99_255",
+    "shadows_gpu_ms_p50",
 ];
 
 /// A Markdown table of the rows, for the terminal and the README.
@@ -64,6 +71,29 @@ pub fn markdown_table(rows: &[AccuracyRow]) -> String {
                 .map(|g| format!("{g:.2}"))
                 .unwrap_or_else(|| "–".into()),
         ));
+    }
+    if rows.iter().any(|r| !r.effects.is_empty()) {
+        s.push_str(
+            "\n| method | effect | map N | error mean / p99 (1/255) | px | GPU ms p50 without / with | maps ms | maps bytes |\n|---|---|---:|---:|---:|---:|---:|---:|\n",
+        );
+        let ms = |g: Option<f64>| g.map_or("–".to_string(), |g| format!("{g:.2}"));
+        for r in rows {
+            for e in &r.effects {
+                s.push_str(&format!(
+                    "| {} | {} | {} | {:.2} / {:.2} | {} | {} / {} | {:.0} | {} |\n",
+                    r.method,
+                    e.effect,
+                    e.map,
+                    e.err_255.mean,
+                    e.err_255.p99,
+                    e.pixels,
+                    ms(r.gpu_ms_p50),
+                    ms(e.gpu_ms_p50),
+                    e.maps_ms,
+                    e.maps_bytes,
+                ));
+            }
+        }
     }
     s
 }
@@ -95,10 +125,29 @@ fn fill_csv(path: &Path, out: &mut dyn std::io::Write, rows: &[AccuracyRow]) -> 
             format!("{:.3e}", coverage_error(r)),
             r.truth.clone(),
             r.device.clone(),
+            effect_cell(r, "ao", |e| format!("{:.3}", e.err_255.mean)),
+            effect_cell(r, "ao", |e| format!("{:.3}", e.err_255.p99)),
+            effect_cell(r, "ao", |e| {
+                e.gpu_ms_p50.map(|g| format!("{g:.3}")).unwrap_or_default()
+            }),
+            effect_cell(r, "shadows", |e| format!("{:.3}", e.err_255.mean)),
+            effect_cell(r, "shadows", |e| format!("{:.3}", e.err_255.p99)),
+            effect_cell(r, "shadows", |e| {
+                e.gpu_ms_p50.map(|g| format!("{g:.3}")).unwrap_or_default()
+            }),
         ])
         .map_err(err)?;
     }
     w.flush().map_err(|e| Error::io(path, e))
+}
+
+/// One effect's value of a row as text, empty when the row has no such effect.
+fn effect_cell(r: &AccuracyRow, effect: &str, f: impl Fn(&EffectRow) -> String) -> String {
+    r.effects
+        .iter()
+        .find(|e| e.effect == effect)
+        .map(f)
+        .unwrap_or_default()
 }
 
 /// The error axis of the Pareto plot: 1 − IoU (what a reader sees first: wrong pixels),
@@ -278,7 +327,47 @@ mod tests {
             truth: "cpu-f64".into(),
             device: String::new(),
             provenance: Default::default(),
+            effects: Vec::new(),
         }
+    }
+
+    #[test]
+    fn effect_columns_are_appended_and_filled_per_effect() {
+        let mut r = row("sdf", 2.0, 1.0);
+        r.effects.push(crate::accuracy::EffectRow {
+            effect: "shadows".into(),
+            map: 12,
+            err_255: MeanP99 {
+                mean: 0.5,
+                p99: 4.0,
+            },
+            pixels: 10,
+            gpu_ms_p50: Some(2.5),
+            maps_ms: 1.0,
+            maps_bytes: 100,
+        });
+        let mut out = Vec::new();
+        fill_csv(
+            Path::new("x.csv"),
+            &mut out,
+            &[r.clone(), row("poly100", 1.0, 0.9)],
+        )
+        .unwrap();
+        let text = String::from_utf8(out).unwrap();
+        let lines: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();
+        assert_eq!(lines[0].len(), COLUMNS.len());
+        // The columns before the effects keep their places (scripts read them by position).
+        assert_eq!(lines[0][..17].last(), Some(&"device"));
+        let col = |name: &str| lines[0].iter().position(|c| *c == name).unwrap();
+        assert_eq!(lines[1][col("shadows_err_mean_255")], "0.500");
+        assert_eq!(lines[1][col("shadows_gpu_ms_p50")], "2.500");
+        assert_eq!(lines[1][col("ao_err_mean_255")], "");
+        assert_eq!(lines[2][col("shadows_err_mean_255")], "");
+        let table = markdown_table(&[r]);
+        assert!(
+            table.contains("| sdf | shadows | 12 | 0.50 / 4.00 | 10 | 2.00 / 2.50 |"),
+            "{table}"
+        );
     }
 
     /// `(x, y, text)` of every `<text>` element plotters wrote.

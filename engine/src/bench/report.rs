@@ -108,6 +108,10 @@ pub fn markdown_table(summary: &BenchSummary) -> String {
         "perspective" => String::new(),
         p => format!(", {p} camera"),
     };
+    let projection = match summary.effects.as_str() {
+        "none" => projection,
+        e => format!("{projection}, effects {e}"),
+    };
     let mut s = format!(
         "Mean FPS (GPU ms p50 / p95) — {} ({}, {}), {}×{}, {per_cell}{projection}\n\n",
         summary.device.name,

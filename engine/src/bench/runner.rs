@@ -1,6 +1,7 @@
 //! The paper's experiment: a scene rotating continuously, frame rate per method and glyph
 //! count, timed with GPU timestamps and counted with pipeline statistics.
 
+use crate::scene::effects::Effects;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -60,6 +61,11 @@ pub struct BenchConfig {
     /// The generated grids' projection (`None`: perspective); a user scene keeps its own
     /// camera's (the command line sets it on the scene).
     pub projection: Option<Projection>,
+    /// The effects every cell is drawn with (README, "Effects"; none by default).
+    pub effects: Effects,
+    /// The generated grids' light for the effects (`None`: the default; a user scene keeps
+    /// its own, which the command line sets).
+    pub light: Option<DVec3>,
 }
 
 /// Defaults of the bench, the one place they are written (the CLI takes them from here).
@@ -92,6 +98,8 @@ impl Default for BenchConfig {
             frames_per_cell: None,
             cull: Culling::Frustum,
             projection: None,
+            effects: Effects::NONE,
+            light: None,
         }
     }
 }
@@ -267,6 +275,10 @@ pub struct BenchSummary {
     /// written before the orthographic camera: perspective).
     #[serde(default = "perspective")]
     pub projection: String,
+    /// The effects every cell was drawn with, as `--effects` names them ("none" in summaries
+    /// written before effects existed).
+    #[serde(default = "no_effects")]
+    pub effects: String,
     /// The user scene's label, or the generated grid's description.
     pub scene: String,
     /// One per (count, method), counts outer, methods in the given order.
@@ -423,6 +435,8 @@ impl Bench<'_> {
         let config = self.config;
         let mut renderer = Renderer::new(ctx, scene, config.size)?;
         renderer.set_culling(config.cull)?;
+        // The maps are made once per scene, before any frame is timed.
+        renderer.set_effects(scene, config.effects)?;
         for m in &config.methods {
             renderer.prepare(*m)?;
         }
@@ -636,6 +650,7 @@ pub fn run(
                 if let Some(p) = config.projection {
                     generated.set_projection(p);
                 }
+                generated.light = config.light;
                 &generated
             }
         };
@@ -688,6 +703,7 @@ fn bench_summary(
         }
         .name()
         .into(),
+        effects: config.effects.to_string(),
         scene: match &config.scene {
             Some((label, _)) => label.clone(),
             None => format!("tensor_grid seed {} spacing 1 scale 0.9", config.seed),
@@ -706,6 +722,10 @@ fn frustum() -> String {
 
 fn perspective() -> String {
     Projection::Perspective.name().into()
+}
+
+fn no_effects() -> String {
+    Effects::NONE.to_string()
 }
 
 fn yes() -> bool {

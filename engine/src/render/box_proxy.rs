@@ -9,6 +9,7 @@ use std::sync::Arc;
 
 use ash::vk;
 
+use super::effect_maps::EffectFrameConstants;
 use super::instances::{
     cone_attributes, ellipsoid_attributes, ellipsoid_binding, upload_device_local, InstanceBuffer,
 };
@@ -18,6 +19,7 @@ use super::target::{Attachments, DEPTH_FORMAT};
 use super::FRONT_FACE;
 use crate::error::Result;
 use crate::scene::camera::Projection;
+use crate::scene::effects::Effects;
 use crate::scene::FrameConstants;
 use crate::vk::command::RenderPass;
 use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline};
@@ -111,17 +113,21 @@ pub struct ProxyPass {
     pub shader: ProxyShader,
     /// The rasterised proxy (box or quad).
     pub proxy: Proxy,
+    /// The effects its shaders apply (ambient occlusion, shadows; none for the cones).
+    pub effects: Effects,
 }
 
 impl ProxyPass {
     /// `proxy` applies to ellipsoids; cones always draw their boxes. The shaders are
-    /// specialised for `projection`.
+    /// specialised for `projection`, and read the effect maps for `effects` (sdf and analytic
+    /// only: the caller checks).
     pub fn new(
         ctx: &Arc<Context>,
         shader: ProxyShader,
         proxy: Proxy,
         attachments: Attachments,
         projection: Projection,
+        effects: Effects,
     ) -> Result<Self> {
         let mut bindings = [ellipsoid_binding(0)];
         let mut attributes = ellipsoid_attributes(0, 0);
@@ -156,10 +162,31 @@ impl ProxyPass {
                 defines.push(("QUAD_BOUNDS_BOX", "1"));
             }
         }
+        if effects.any() {
+            defines.push(("EFFECT_MAPS", "1"));
+        }
+        if effects.ao {
+            defines.push(("EFFECT_AO", "1"));
+        }
+        if effects.shadows {
+            defines.push(("EFFECT_SHADOWS", "1"));
+        }
+        let push_constant_size = match effects.any() {
+            true => std::mem::size_of::<EffectFrameConstants>(),
+            false => std::mem::size_of::<FrameConstants>(),
+        } as u32;
+        let name = match effects.any() {
+            true => format!(
+                "{} proxies: {} with {effects}",
+                proxy.name(),
+                shader.label()
+            ),
+            false => format!("{} proxies: {}", proxy.name(), shader.label()),
+        };
         let pipeline = Pipeline::graphics(
             ctx,
             &GraphicsPipelineDesc {
-                name: &format!("{} proxies: {}", proxy.name(), shader.label()),
+                name: &name,
                 vertex_shader,
                 fragment_shader,
                 defines: &defines,
@@ -175,7 +202,7 @@ impl ProxyPass {
                 depth_compare: vk::CompareOp::GREATER,
                 color_formats: attachments.formats(),
                 depth_format: DEPTH_FORMAT,
-                push_constant_size: std::mem::size_of::<FrameConstants>() as u32,
+                push_constant_size,
                 specialization: &spec,
                 orthographic: projection == Projection::Orthographic,
             },
@@ -197,14 +224,16 @@ impl ProxyPass {
             index_count: index_data.len() as u32,
             shader,
             proxy,
+            effects,
         })
     }
 
-    /// Draws the `ranges` (first, count) of `glyphs` inside the target's rendering.
-    pub fn draw(
+    /// Draws the `ranges` (first, count) of `glyphs` inside the target's rendering; `frame` is
+    /// a [`FrameConstants`] or, with effects, an [`EffectFrameConstants`].
+    pub fn draw<F: bytemuck::Pod>(
         &self,
         pass: &mut RenderPass<'_, '_>,
-        frame: &FrameConstants,
+        frame: &F,
         glyphs: &InstanceBuffer,
         ranges: &[(u32, u32)],
     ) {

@@ -3,6 +3,7 @@
 
 pub mod box_proxy;
 pub mod culling;
+pub mod effect_maps;
 pub mod instances;
 pub mod label_overlay;
 pub mod labels;
@@ -29,11 +30,13 @@ pub use target::{Attachments, RenderTarget, RenderedImage};
 
 use crate::error::Result;
 use crate::scene::camera::{DepthMap, Projection};
+use crate::scene::effects::Effects;
 use crate::scene::{Camera, EllipsoidInstance, FrameConstants, Scene};
 use crate::vk::command::{submit_once, Encoder, RenderPass};
 use crate::vk::{Context, Image};
 use box_proxy::{ProxyPass, ProxyShader};
 use culling::{visible_ranges, Brick, BrickSorter, Frustum};
+use effect_maps::EffectMaps;
 use instances::InstanceBuffer;
 use label_overlay::LabelPass;
 use mesh::MeshPass;
@@ -100,6 +103,10 @@ pub struct Renderer {
     underlay: Option<UnderlayPass>,
     /// The orientation letters, when asked for ([`Renderer::set_orientation_labels`]).
     labels: Option<LabelPass>,
+    /// The effects frames are drawn with ([`Renderer::set_effects`]).
+    effects: Effects,
+    /// Their per-glyph maps, built when an effect is first asked for.
+    effect_maps: Option<EffectMaps>,
 }
 
 impl Renderer {
@@ -174,6 +181,8 @@ impl Renderer {
             occlusion: None,
             underlay,
             labels: None,
+            effects: Effects::NONE,
+            effect_maps: None,
         })
     }
 
@@ -201,10 +210,14 @@ impl Renderer {
             .iter()
             .map(|p| {
                 // Cones always draw boxes; for ellipsoids the default proxy goes unsaid.
-                if p.proxy == Proxy::default() || p.shader == CONE_SHADER {
+                let name = if p.proxy == Proxy::default() || p.shader == CONE_SHADER {
                     p.shader.label()
                 } else {
                     format!("{} ({} proxies)", p.shader.label(), p.proxy.name())
+                };
+                match p.effects.any() {
+                    true => format!("{name} with {}", p.effects),
+                    false => name,
                 }
             })
             .collect();
@@ -233,6 +246,9 @@ impl Renderer {
     /// needs buffer device addresses and `drawIndirectFirstInstance`; it applies to the raster
     /// methods (proxies and `polyN`), the others keep frustum culling.
     pub fn set_culling(&mut self, culling: Culling) -> Result<()> {
+        if culling == Culling::Occlusion && self.effects.any() {
+            return Err(effects_with_occlusion());
+        }
         if culling == Culling::Occlusion && !self.ctx.info.occlusion_culling {
             return Err(crate::error::Error::MissingFeature(format!(
                 "--cull occlusion needs bufferDeviceAddress and drawIndirectFirstInstance \
@@ -253,6 +269,78 @@ impl Renderer {
     /// finished frame (read from the device; call after the frame's fence).
     pub fn occlusion_drawn(&self) -> Result<Option<(u32, u32)>> {
         self.occlusion.as_ref().map(|o| o.drawn()).transpose()
+    }
+
+    /// Draws frames with `effects` from now on (README, "Effects"). The first time an effect is
+    /// asked for (or its settings change) every ellipsoid's effect map is computed, from
+    /// `scene`'s glyphs (the scene this renderer was made from) and its light; with no effect
+    /// nothing is built. They apply to the `sdf` and `analytic` methods, with frustum culling
+    /// or none; cones are drawn without them.
+    pub fn set_effects(&mut self, scene: &Scene, effects: Effects) -> Result<()> {
+        if effects.any() {
+            if self.culling == Culling::Occlusion {
+                return Err(effects_with_occlusion());
+            }
+            let params = scene.effect_params();
+            let current = self
+                .effect_maps
+                .as_ref()
+                .is_some_and(|m| m.effects == effects && m.params == params);
+            if let (false, Some(glyphs)) = (current, &self.ellipsoids) {
+                self.effect_maps = None;
+                let spheres = self.instance_spheres(scene);
+                if spheres.len() != glyphs.count as usize {
+                    return Err(crate::error::Error::Internal(format!(
+                        "set_effects: the scene has {} ellipsoids, the renderer {}",
+                        spheres.len(),
+                        glyphs.count
+                    )));
+                }
+                self.effect_maps = Some(EffectMaps::build(
+                    &self.ctx, glyphs, &spheres, params, effects,
+                )?);
+            }
+        }
+        self.effects = effects;
+        Ok(())
+    }
+
+    /// The effects frames are drawn with.
+    pub fn effects(&self) -> Effects {
+        self.effects
+    }
+
+    /// The effect maps, once built.
+    pub fn effect_maps(&self) -> Option<&EffectMaps> {
+        self.effect_maps.as_ref()
+    }
+
+    /// Every ellipsoid's bounding sphere (centre, largest radius) in instance order: the
+    /// brick sort run again over the scene (it is deterministic), so that no slot table is
+    /// kept for scenes without effects.
+    fn instance_spheres(&self, scene: &Scene) -> Vec<(DVec3, f64)> {
+        let Some(mut sorter) = BrickSorter::new(|| scene.ellipsoid_centers()) else {
+            return Vec::new();
+        };
+        let mut spheres = vec![(DVec3::ZERO, 0.0); scene.ellipsoid_count()];
+        for e in scene.ellipsoids() {
+            let slot = sorter.place(&e);
+            spheres[slot] = (e.center, e.radii.max_element());
+        }
+        spheres
+    }
+
+    /// Whether `method` can be drawn with effects (sdf and analytic, box or quad proxies).
+    pub fn has_effects(method: Method) -> bool {
+        matches!(method, Method::Sdf(_) | Method::Analytic(_))
+    }
+
+    /// The effects `method` is drawn with: the renderer's for the methods that have them.
+    fn effects_for(&self, method: Method) -> Effects {
+        match Self::has_effects(method) {
+            true => self.effects,
+            false => Effects::NONE,
+        }
     }
 
     /// Whether `method` is drawn with occlusion culling under the current setting.
@@ -344,11 +432,19 @@ impl Renderer {
                 Proxy::Box,
                 self.target.attachments,
                 self.projection,
+                Effects::NONE,
             )?);
         }
         if self.ellipsoids.is_none() {
             return Ok(());
         }
+        if self.effects.any() && self.effects_for(method) != self.effects {
+            return Err(crate::error::Error::Usage(format!(
+                "--effects {} applies to the sdf and analytic methods, not {method}",
+                self.effects
+            )));
+        }
+        let effects = self.effects_for(method);
         if self.occlusion_culls(method) && self.occlusion.is_none() {
             let size = self.size();
             self.occlusion = Some(OcclusionCuller::new(
@@ -362,7 +458,7 @@ impl Renderer {
             if !self
                 .proxies
                 .iter()
-                .any(|p| p.shader == shader && p.proxy == proxy)
+                .any(|p| p.shader == shader && p.proxy == proxy && p.effects == effects)
             {
                 self.proxies.push(ProxyPass::new(
                     &self.ctx,
@@ -370,6 +466,7 @@ impl Renderer {
                     proxy,
                     self.target.attachments,
                     self.projection,
+                    effects,
                 )?);
             }
         }
@@ -508,12 +605,17 @@ impl Renderer {
                 vec![(0, glyphs.count)]
             };
             if let Some((shader, proxy)) = proxy_shader(method) {
+                let effects = self.effects_for(method);
+                let maps = self.effect_maps.as_ref().filter(|_| effects.any());
                 if let Some(p) = self
                     .proxies
                     .iter()
-                    .find(|p| p.shader == shader && p.proxy == proxy)
+                    .find(|p| p.shader == shader && p.proxy == proxy && p.effects == effects)
                 {
-                    p.draw(pass, &frame, glyphs, &ranges);
+                    match maps {
+                        Some(m) => p.draw(pass, &m.frame_constants(&frame), glyphs, &ranges),
+                        None => p.draw(pass, &frame, glyphs, &ranges),
+                    }
                 }
             } else if let Method::Poly(n) = method {
                 if let Some(p) = self.poly.get(&n) {
@@ -541,7 +643,7 @@ impl Renderer {
         let proxy = proxy_shader(method).and_then(|(shader, proxy)| {
             self.proxies
                 .iter()
-                .find(|p| p.shader == shader && p.proxy == proxy)
+                .find(|p| p.shader == shader && p.proxy == proxy && !p.effects.any())
         });
         let mesh = match method {
             Method::Poly(n) => self.poly.get(&n),
@@ -610,4 +712,12 @@ impl Renderer {
         })?;
         self.target.read(self.depth_map(camera))
     }
+}
+
+fn effects_with_occlusion() -> crate::error::Error {
+    crate::error::Error::Usage(
+        "--effects cannot be combined with --cull occlusion yet (its draw lists copy the \
+         records, and the effect maps are found by record index)"
+            .into(),
+    )
 }

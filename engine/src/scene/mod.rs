@@ -3,8 +3,10 @@
 
 pub mod camera;
 pub mod cone;
+pub mod effects;
 pub mod field;
 pub mod glyph;
+pub mod glyph_grid;
 pub mod info;
 pub mod synthetic;
 pub mod tensor;
@@ -37,6 +39,8 @@ struct SceneFile {
     camera: Option<CameraFile>,
     background: Option<[f64; 3]>,
     size: Option<[u32; 2]>,
+    /// Direction towards the directional light of `--effects shadows` (world).
+    light: Option<[f64; 3]>,
     glyphs: Vec<GlyphFile>,
 }
 
@@ -127,6 +131,9 @@ pub struct Scene {
     /// One report per `tensor_field` entry: files, affine, drawn and skipped voxels. Empty for
     /// scenes without real data.
     pub fields: Vec<FieldReport>,
+    /// Unit direction towards the light of `--effects shadows` (world); `None`: over the
+    /// default camera's left shoulder ([`effects::default_light`]).
+    pub light: Option<DVec3>,
 }
 
 impl Scene {
@@ -297,6 +304,10 @@ impl Scene {
                 }
             }
         }
+        let light = file
+            .light
+            .map(|l| effects::check_light("light", l))
+            .transpose()?;
         let mut scene = Scene {
             camera,
             background,
@@ -305,6 +316,7 @@ impl Scene {
             grids,
             cones,
             fields,
+            light,
         };
         if scene.ellipsoid_count() > MAX_GENERATED_GLYPHS {
             return Err(Error::Scene(format!(
@@ -381,6 +393,7 @@ impl Scene {
             grids: Vec::new(),
             cones: Vec::new(),
             fields: Vec::new(),
+            light: None,
         }
     }
 
@@ -476,6 +489,24 @@ impl Scene {
             Some((lo, hi)) => ((lo + hi) * 0.5, ((hi - lo) * 0.5).length().max(1e-12)),
             None => (DVec3::ZERO, 1.0),
         }
+    }
+
+    /// The effects' parameters (README, "Effects"): reaches in units of the median largest
+    /// radius of the ellipsoids, the scene's light or the default one of the camera as it is
+    /// now (fixed in the world from then on).
+    pub fn effect_params(&self) -> effects::EffectParams {
+        let mut radii: Vec<f64> = self.ellipsoids().map(|e| e.radii.max_element()).collect();
+        let unit = if radii.is_empty() {
+            1.0
+        } else {
+            let mid = radii.len() / 2;
+            *radii.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1
+        };
+        let light = self.light.unwrap_or_else(|| {
+            let (f, r, u) = self.camera_or_default().basis();
+            effects::default_light(f, r, u)
+        });
+        effects::EffectParams::new(unit, light)
     }
 
     /// The scene's camera, or one on +z looking at the centre that frames the bounding sphere.

@@ -1,0 +1,283 @@
+//! Ambient occlusion and soft shadows, precomputed once per scene (README, "Effects"): the
+//! scene is static and both effects are view-independent (the light is fixed in the world), so
+//! each glyph gets a small map of (N + 1)² samples over its surface, 2 bytes each, that its
+//! shaders interpolate at the point they shade. A frame then costs four loads per shaded pixel
+//! instead of marching through the neighbours' SDFs.
+//!
+//! Built only when an effect is asked for: the neighbour lists (CPU, from a uniform grid of
+//! the glyphs) live only while `effect_maps.comp` runs; the maps stay.
+
+use std::sync::Arc;
+
+use ash::vk;
+use glam::DVec3;
+
+use super::instances::{upload_device_local, InstanceBuffer};
+use crate::error::{Error, Result};
+use crate::scene::effects::{EffectParams, Effects};
+use crate::scene::glyph_grid::{segment_distance, GlyphGrid};
+use crate::scene::FrameConstants;
+use crate::vk::command::submit_once;
+use crate::vk::pipeline::Pipeline;
+use crate::vk::{Buffer, Context};
+
+/// Most neighbour-list entries (4 bytes each) a scene may need: a denser scene is refused
+/// with a clear error rather than exhausting memory.
+pub const MAX_NEIGHBOUR_ENTRIES: usize = 64 << 20;
+
+/// What `effect_maps.comp` pushes.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct MapsPush {
+    instances: u64,
+    offsets: u64,
+    list: u64,
+    maps: u64,
+    light_cap: [f32; 4],
+    reach: [f32; 4],
+    counts: [u32; 4],
+}
+
+/// The push constants of a glyph pipeline built with effects: the frame's, then the maps
+/// (frame.glsl with EFFECT_MAPS).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct EffectFrameConstants {
+    /// What every glyph pipeline gets.
+    pub frame: FrameConstants,
+    /// Device address of the maps.
+    pub maps: u64,
+    /// Their resolution N.
+    pub resolution: u32,
+    /// Padding to 128 bytes.
+    pub pad: u32,
+}
+
+/// Words before the first glyph's map: the light and k (effects.glsl: EFFECT_MAPS_HEADER).
+pub const HEADER_WORDS: u64 = 4;
+
+/// 32-bit words of one glyph's map at resolution `n` (effects.glsl: effect_map_words).
+pub fn map_words(n: u32) -> u32 {
+    ((n + 1) * (n + 1)).div_ceil(2)
+}
+
+/// For every glyph (bounding spheres in `spheres`, in instance order), the other glyphs whose
+/// distance can matter to an effect anywhere on it: every glyph whose sphere, grown
+/// by the distance cap, reaches the AO segments (within r + D of its centre) or the shadow
+/// segments (the capsule from its centre along the light for T). CSR: offsets, then list.
+pub fn neighbour_lists(
+    spheres: &[(DVec3, f64)],
+    params: &EffectParams,
+    effects: Effects,
+) -> Result<(Vec<u32>, Vec<u32>)> {
+    let cap = params.cap();
+    let mut radii: Vec<f64> = spheres.iter().map(|s| s.1).collect();
+    let mid = radii.len() / 2;
+    let median = *radii.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1;
+    let cell = 2.0 * (median + cap).max(1e-30);
+    let grid = GlyphGrid::new(spheres.to_vec(), cap, cell);
+    let (d, t, l) = (params.ao_reach, params.shadow_reach, params.light);
+    let mut offsets = Vec::with_capacity(spheres.len() + 1);
+    let mut list = Vec::new();
+    offsets.push(0u32);
+    for (i, &(c, r)) in spheres.iter().enumerate() {
+        let mut lo = c - DVec3::splat(r + d);
+        let mut hi = c + DVec3::splat(r + d);
+        if effects.shadows {
+            let end = c + t * l;
+            lo = lo.min(c.min(end) - DVec3::splat(r));
+            hi = hi.max(c.max(end) + DVec3::splat(r));
+        }
+        for j in grid.candidates_in_box(lo, hi) {
+            let (cj, rj) = grid.sphere(j);
+            let near = |extra: f64| rj + cap + r + extra;
+            let ao = effects.ao && (cj - c).length() <= near(d);
+            let shadow = effects.shadows && segment_distance(cj, c, c + t * l) <= near(0.0);
+            if j as usize != i && (ao || shadow) {
+                list.push(j);
+            }
+        }
+        if list.len() > MAX_NEIGHBOUR_ENTRIES {
+            return Err(Error::Scene(format!(
+                "--effects: the glyphs are too dense for the effect maps (over \
+                 {MAX_NEIGHBOUR_ENTRIES} neighbour entries after {} of {} glyphs)",
+                i + 1,
+                spheres.len()
+            )));
+        }
+        offsets.push(list.len() as u32);
+    }
+    Ok((offsets, list))
+}
+
+/// The effect maps of one scene's ellipsoids on the device.
+pub struct EffectMaps {
+    /// Which effects were asked for (and the map resolution).
+    pub effects: Effects,
+    /// The parameters they were computed with.
+    pub params: EffectParams,
+    maps: Buffer,
+    /// Entries in the neighbour lists the maps were built from.
+    pub neighbour_entries: usize,
+}
+
+impl EffectMaps {
+    /// Computes the maps of `glyphs` (their bounding spheres in `spheres`, relative to the
+    /// same origin, in instance order).
+    pub fn build(
+        ctx: &Arc<Context>,
+        glyphs: &InstanceBuffer,
+        spheres: &[(DVec3, f64)],
+        params: EffectParams,
+        effects: Effects,
+    ) -> Result<Self> {
+        let n = effects.map_resolution();
+        let words = map_words(n) as u64;
+        let count = glyphs.count as u64;
+        let (offsets, list) = neighbour_lists(spheres, &params, effects)?;
+        let storage =
+            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS;
+        let offsets_buf = upload_device_local(
+            ctx,
+            "effect neighbour offsets",
+            bytemuck::cast_slice(&offsets),
+            storage,
+        )?;
+        // A zero-sized buffer is invalid: an empty list (no glyph near another) gets one word.
+        let list_bytes: &[u8] = if list.is_empty() {
+            &[0; 4]
+        } else {
+            bytemuck::cast_slice(&list)
+        };
+        let list_buf = upload_device_local(ctx, "effect neighbour lists", list_bytes, storage)?;
+        let bytes = count
+            .checked_mul(words * 4)
+            .and_then(|b| b.checked_add(HEADER_WORDS * 4))
+            // The shaders index the maps with 32-bit word numbers.
+            .filter(|&b| b / 4 <= u32::MAX as u64)
+            .ok_or_else(|| {
+                Error::Scene(format!(
+                    "--effects: maps of {count} glyphs at resolution {n} need {} bytes, more \
+                     than 32-bit word indices reach (use a smaller map=N)",
+                    count.saturating_mul(words * 4),
+                ))
+            })?;
+        let maps = Buffer::new(
+            ctx,
+            "effect maps",
+            bytes,
+            storage,
+            gpu_allocator::MemoryLocation::GpuOnly,
+        )?;
+        let pipeline = Pipeline::compute(
+            ctx,
+            "effect maps",
+            "effect_maps.comp",
+            &[],
+            std::mem::size_of::<MapsPush>() as u32,
+            &[],
+            false,
+        )?;
+        let push = MapsPush {
+            instances: glyphs.buffer.device_address(),
+            offsets: offsets_buf.device_address(),
+            list: list_buf.device_address(),
+            maps: maps.device_address(),
+            light_cap: [
+                params.light.x as f32,
+                params.light.y as f32,
+                params.light.z as f32,
+                params.cap() as f32,
+            ],
+            reach: [
+                params.ao_reach as f32,
+                params.shadow_reach as f32,
+                params.penumbra as f32,
+                0.0,
+            ],
+            counts: [
+                glyphs.count,
+                n,
+                effects.ao as u32 | (effects.shadows as u32) << 1,
+                0,
+            ],
+        };
+        let invocations = count * words;
+        let groups = u32::try_from(invocations.div_ceil(64)).map_err(|_| {
+            Error::Scene(format!(
+                "--effects: {invocations} map words are more than one dispatch takes"
+            ))
+        })?;
+        submit_once(ctx, "compute effect maps", |enc| {
+            enc.dispatch(&pipeline, &push, groups);
+            // The maps are read by fragment shaders of later submissions.
+            enc.memory_barrier(
+                (
+                    vk::PipelineStageFlags2::COMPUTE_SHADER,
+                    vk::AccessFlags2::SHADER_STORAGE_WRITE,
+                ),
+                (
+                    vk::PipelineStageFlags2::FRAGMENT_SHADER
+                        | vk::PipelineStageFlags2::COMPUTE_SHADER,
+                    vk::AccessFlags2::SHADER_STORAGE_READ,
+                ),
+            );
+        })?;
+        Ok(EffectMaps {
+            effects,
+            params,
+            maps,
+            neighbour_entries: list.len(),
+        })
+    }
+
+    /// The maps' device address (shaders: EffectMaps).
+    pub fn address(&self) -> u64 {
+        self.maps.device_address()
+    }
+
+    /// `frame` with these maps, for a pipeline built with effects.
+    pub fn frame_constants(&self, frame: &FrameConstants) -> EffectFrameConstants {
+        EffectFrameConstants {
+            frame: *frame,
+            maps: self.address(),
+            resolution: self.effects.map_resolution(),
+            pad: 0,
+        }
+    }
+
+    /// Bytes the maps take on the device.
+    pub fn bytes(&self) -> u64 {
+        self.maps.size
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lists_hold_exactly_the_other_glyphs_in_reach() {
+        let spheres: Vec<_> = (0..64)
+            .map(|i| {
+                let p = DVec3::new((i % 4) as f64, ((i / 4) % 4) as f64, (i / 16) as f64) * 2.0;
+                (p, 0.8)
+            })
+            .collect();
+        let params = EffectParams::new(0.8, DVec3::new(0.0, 1.0, 0.0));
+        let effects = Effects::parse("ao,shadows").unwrap();
+        let (offsets, list) = neighbour_lists(&spheres, &params, effects).unwrap();
+        assert_eq!(offsets.len(), 65);
+        let cap = params.cap();
+        for (i, &(c, r)) in spheres.iter().enumerate() {
+            let got = &list[offsets[i] as usize..offsets[i + 1] as usize];
+            assert!(!got.contains(&(i as u32)));
+            for (j, &(cj, rj)) in spheres.iter().enumerate() {
+                let ao = (cj - c).length() <= r + params.ao_reach + rj + cap;
+                let sh =
+                    segment_distance(cj, c, c + params.shadow_reach * params.light) <= r + rj + cap;
+                assert_eq!(got.contains(&(j as u32)), (ao || sh) && i != j, "{i} {j}");
+            }
+        }
+    }
+}

@@ -1,0 +1,228 @@
+//! The shading effects a user can ask for (`--effects ao,shadows`) and the one definition of
+//! each that the device, the CPU reference and the README share (README, "Effects").
+//!
+//! Both effects read the scene through one distance function: glyph j's distance estimate at x
+//! is Quilez's ellipsoid estimate k0·(k0 − 1)/k1 (k0 = |Λ⁻¹y|, k1 = |Λ⁻²y|, y = Rᵀ(x − c) in the
+//! glyph frame; exact for spheres, unit gradient on the surface), counted only within
+//! `cap` of the glyph's bounding sphere, and the scene's distance is the smallest of those,
+//! capped at `cap` (beyond it neither effect changes).
+//!
+//! - Ambient occlusion of a surface point p with unit normal n, by the *other* glyphs (a
+//!   convex glyph does not occlude itself): occ(p) = (2/D²) ∫₀ᴰ max(0, h − d(p + h·n)) dh,
+//!   clamped to [0, 1] (1: buried, 0: nothing within D); the factor is 1 − occ. D is
+//!   `ao_reach` scene units.
+//! - Soft shadow from a directional light L (unit, towards the light): S(p) =
+//!   clamp(min over t in (0, T] of k·d(p + t·L)/t, 0, 1) over all glyphs including the one p is
+//!   on (its own terminator); T is `shadow_reach` scene units, k the penumbra sharpness. The
+//!   factor is 1 − SHADOW_STRENGTH·(1 − S).
+//!
+//! The scene unit ℓ is the median largest radius of the ellipsoids: reaches scale with the
+//! glyphs, whatever the data's units.
+
+use std::fmt;
+
+use glam::DVec3;
+
+use crate::error::{Error, Result};
+
+/// How much of a glyph's shaded colour a full shadow takes away (S = 0).
+pub const SHADOW_STRENGTH: f64 = 0.6;
+
+/// Which effects are on (none by default: today's images and timings).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct Effects {
+    /// Ambient occlusion by the neighbouring glyphs.
+    pub ao: bool,
+    /// Soft shadows from the scene's directional light.
+    pub shadows: bool,
+    /// Resolution of each glyph's precomputed effect map: (n + 1)² samples over its surface.
+    /// `None`: [`Effects::DEFAULT_MAP`].
+    pub map: Option<u32>,
+}
+
+impl Effects {
+    /// Default per-glyph map resolution: 169 samples, 340 bytes per glyph (README, "Effects":
+    /// the error against the exact reference at 8, 12 and 16 on the grids and the FURY ROI).
+    pub const DEFAULT_MAP: u32 = 12;
+    /// Largest map resolution accepted.
+    pub const MAX_MAP: u32 = 64;
+
+    /// No effect.
+    pub const NONE: Effects = Effects {
+        ao: false,
+        shadows: false,
+        map: None,
+    };
+
+    /// Whether any effect is on.
+    pub fn any(&self) -> bool {
+        self.ao || self.shadows
+    }
+
+    /// The map resolution used.
+    pub fn map_resolution(&self) -> u32 {
+        self.map.unwrap_or(Self::DEFAULT_MAP)
+    }
+
+    /// Parses a comma-separated list: `ao`, `shadows`, `map=N`, or `none`.
+    pub fn parse(list: &str) -> Result<Effects> {
+        let mut e = Effects::NONE;
+        for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+            match item {
+                "none" => {}
+                "ao" => e.ao = true,
+                "shadows" => e.shadows = true,
+                "aa" => {
+                    return Err(Error::Usage(
+                        "--effects aa: antialiasing is not implemented yet (available: ao, \
+                         shadows, map=N)"
+                            .into(),
+                    ))
+                }
+                _ => match item.strip_prefix("map=") {
+                    Some(v) => match v.parse::<u32>() {
+                        Ok(n) if (2..=Self::MAX_MAP).contains(&n) => e.map = Some(n),
+                        _ => {
+                            return Err(Error::Usage(format!(
+                                "--effects {item}: the map resolution must be an integer in \
+                                 2..={}",
+                                Self::MAX_MAP
+                            )))
+                        }
+                    },
+                    None => {
+                        return Err(Error::Usage(format!(
+                            "--effects: unknown effect {item:?} (available: ao, shadows, map=N, \
+                             none)"
+                        )))
+                    }
+                },
+            }
+        }
+        if e.map.is_some() && !e.any() {
+            return Err(Error::Usage(
+                "--effects map=N needs an effect (ao or shadows)".into(),
+            ));
+        }
+        Ok(e)
+    }
+}
+
+impl fmt::Display for Effects {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let mut parts = Vec::new();
+        if self.ao {
+            parts.push("ao".to_string());
+        }
+        if self.shadows {
+            parts.push("shadows".to_string());
+        }
+        if let Some(n) = self.map {
+            parts.push(format!("map={n}"));
+        }
+        if parts.is_empty() {
+            parts.push("none".into());
+        }
+        write!(f, "{}", parts.join(","))
+    }
+}
+
+/// The effects' parameters in world units, for one scene.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EffectParams {
+    /// Unit direction towards the light (world).
+    pub light: DVec3,
+    /// AO reach D.
+    pub ao_reach: f64,
+    /// Shadow reach T.
+    pub shadow_reach: f64,
+    /// Penumbra sharpness k.
+    pub penumbra: f64,
+}
+
+/// AO reach in scene units ℓ.
+pub const AO_REACH_UNITS: f64 = 1.0;
+/// Shadow reach in scene units ℓ.
+pub const SHADOW_REACH_UNITS: f64 = 4.0;
+/// Penumbra sharpness k.
+pub const PENUMBRA: f64 = 8.0;
+
+impl EffectParams {
+    /// The parameters for a scene whose unit is `unit` (median largest radius), lit from
+    /// `light` (any length > 0).
+    pub fn new(unit: f64, light: DVec3) -> Self {
+        EffectParams {
+            light: light.normalize(),
+            ao_reach: AO_REACH_UNITS * unit,
+            shadow_reach: SHADOW_REACH_UNITS * unit,
+            penumbra: PENUMBRA,
+        }
+    }
+
+    /// Beyond this the scene distance is capped: AO needs d up to D, shadows up to T/k.
+    pub fn cap(&self) -> f64 {
+        self.ao_reach.max(self.shadow_reach / self.penumbra)
+    }
+}
+
+/// The default light for a camera basis (forward f, right r, up u): over the viewer's left
+/// shoulder, so shadows fall down and to the right, in front of the glyphs.
+pub fn default_light(f: DVec3, r: DVec3, u: DVec3) -> DVec3 {
+    (-0.6 * f + 0.7 * u - 0.4 * r).normalize()
+}
+
+/// Checks a light direction from a file or the command line.
+pub fn check_light(what: &str, v: [f64; 3]) -> Result<DVec3> {
+    let l = DVec3::from_array(v);
+    if !l.is_finite() || l.length() < 1e-12 || l.length() > 1e12 {
+        return Err(Error::Scene(format!(
+            "{what} {v:?} must be a finite, non-zero direction"
+        )));
+    }
+    Ok(l.normalize())
+}
+
+/// Glyph distance estimate at `y` (glyph frame) for radii `r` (Quilez): negative inside,
+/// exact for spheres; finite at the centre.
+pub fn ellipsoid_distance(y: DVec3, r: DVec3) -> f64 {
+    let k0 = (y / r).length();
+    let k1 = (y / (r * r)).length();
+    if k1 <= 0.0 {
+        return -r.min_element();
+    }
+    k0 * (k0 - 1.0) / k1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_lists_and_rejects_the_rest() {
+        let e = Effects::parse("ao,shadows").unwrap();
+        assert!(e.ao && e.shadows && e.map.is_none());
+        assert_eq!(e.to_string(), "ao,shadows");
+        assert_eq!(Effects::parse("none").unwrap(), Effects::NONE);
+        assert_eq!(Effects::parse("shadows,map=4").unwrap().map_resolution(), 4);
+        for bad in ["aa", "ao,fog", "ao,map=1", "ao,map=x", "map=8"] {
+            let m = Effects::parse(bad).unwrap_err().to_string();
+            assert!(m.contains("--effects"), "{bad}: {m}");
+        }
+    }
+
+    #[test]
+    fn distance_is_exact_for_spheres_and_a_unit_gradient_on_surfaces() {
+        let r = DVec3::splat(2.0);
+        assert!((ellipsoid_distance(DVec3::new(0.0, 5.0, 0.0), r) - 3.0).abs() < 1e-12);
+        let r = DVec3::new(3.0, 1.0, 0.5);
+        let p = DVec3::new(0.3, 0.8, 0.2);
+        let p = p / (p / r).length(); // on the surface
+        assert!(ellipsoid_distance(p, r).abs() < 1e-12);
+        let n = (p / (r * r)).normalize();
+        let h = 1e-6;
+        let slope =
+            (ellipsoid_distance(p + h * n, r) - ellipsoid_distance(p - h * n, r)) / (2.0 * h);
+        assert!((slope - 1.0).abs() < 1e-6, "{slope}");
+        assert!(ellipsoid_distance(DVec3::ZERO, r) < 0.0);
+    }
+}

@@ -1,0 +1,366 @@
+//! Ambient occlusion and soft shadows (README, "Effects") on lavapipe, validation on: the
+//! device's per-glyph maps against the CPU's exact per-pixel reference (f64, dense sampling),
+//! nothing built without an effect, and the extremes free of NaN and dark speckles.
+
+mod common;
+
+use common::{assert_clean, context};
+use glam::{DMat3, DQuat, DVec3, Vec3};
+use glyphmarch::accuracy::effects::{effect_error, factor_image};
+use glyphmarch::scene::effects::Effects;
+use glyphmarch::{Camera, Ellipsoid, Method, RenderedImage, Renderer, Scene};
+
+fn glyph(center: DVec3, rotation: DQuat, radii: DVec3) -> Ellipsoid {
+    let m = DMat3::from_quat(rotation);
+    Ellipsoid {
+        center,
+        axes: [m.x_axis, m.y_axis, m.z_axis],
+        radii,
+        color: Vec3::new(0.9, 0.7, 0.4),
+    }
+}
+
+/// A 4×4×2 block of touching, variously oriented ellipsoids: every glyph has neighbours
+/// within reach, shadows fall across them.
+fn cluster() -> Scene {
+    let mut glyphs = Vec::new();
+    for k in 0..32 {
+        let (x, y, z) = ((k % 4) as f64, ((k / 4) % 4) as f64, (k / 16) as f64);
+        let rot = DQuat::from_euler(glam::EulerRot::XYZ, 0.3 * k as f64, 0.7 * x, 0.4 * y);
+        let radii = DVec3::new(0.55, 0.3 + 0.05 * (k % 3) as f64, 0.22);
+        glyphs.push(glyph(DVec3::new(x, y, z) * 1.0, rot, radii));
+    }
+    let mut scene = Scene::from_json(r#"{"glyphs": []}"#).unwrap();
+    scene.listed = glyphs;
+    scene.camera = Some(
+        Camera::new(
+            DVec3::new(1.5, 2.5, 7.5),
+            DVec3::new(1.5, 1.5, 0.5),
+            DVec3::Y,
+            40.0,
+        )
+        .unwrap(),
+    );
+    scene.background = [0.0, 0.0, 0.0];
+    scene
+}
+
+/// A generated tensor grid (seed 7, spacing 1, as `bench` draws them) seen obliquely.
+fn tensor_grid(count: usize) -> Scene {
+    let mut scene = Scene::from_json(&format!(
+        r#"{{"glyphs": [{{"type": "tensor_grid", "count": {count}, "seed": 7}}]}}"#
+    ))
+    .unwrap();
+    let (c, r) = scene.bounding_sphere();
+    scene.camera = Some(Camera::new(c + DVec3::new(0.8, 1.1, 2.2) * r, c, DVec3::Y, 40.0).unwrap());
+    scene
+}
+
+/// Each effect alone, with sdf and analytic, against the exact reference: within 2/255 on
+/// average with the default maps on a tensor grid, and on touching glyphs (whose contacts
+/// need finer maps) within 1.5/255 at map=32, where the coarse default is measurably worse:
+/// the maps' resolution is the approximation, and it converges.
+#[test]
+fn maps_match_the_exact_reference() {
+    let ctx = context();
+    let size = (96, 96);
+    let mut failures = Vec::new();
+    for (name, scene, map, bound) in [
+        ("tensor grid", tensor_grid(343), "", 2.0),
+        ("touching cluster", cluster(), ",map=32", 1.5),
+    ] {
+        let camera = scene.camera_or_default();
+        let mut r = Renderer::new(&ctx, &scene, size).unwrap();
+        for method in ["analytic", "sdf"] {
+            let method: Method = method.parse().unwrap();
+            let without = r.render(method, &camera).unwrap();
+            for effect in ["ao", "shadows"] {
+                let mut errors = Vec::new();
+                for list in [format!("{effect}{map}"), format!("{effect},map=8")] {
+                    let effects = Effects::parse(&list).unwrap();
+                    r.set_effects(&scene, effects).unwrap();
+                    let with = r.render(method, &camera).unwrap();
+                    r.set_effects(&scene, Effects::NONE).unwrap();
+                    let factors = factor_image(&scene, &camera, size, without.near(), effects);
+                    let (err, n) = effect_error(&with, &without, &factors, scene.background);
+                    eprintln!(
+                        "{name} {method} {list}: mean {:.3}/255, p99 {:.3}/255 over {n} px",
+                        err.mean, err.p99
+                    );
+                    assert!(n > 1000, "{name}: {n} px");
+                    // The effect does something: many pixels change.
+                    let changed = (0..with.rgba.len() / 4)
+                        .filter(|&k| with.rgba[4 * k..4 * k + 3] != without.rgba[4 * k..4 * k + 3])
+                        .count();
+                    assert!(
+                        changed > n / 10,
+                        "{name} {method} {list}: {changed} px changed"
+                    );
+                    errors.push(err.mean);
+                }
+                if errors[0] > bound {
+                    failures.push(format!(
+                        "{name} {method} {effect}{map}: mean {:.3}/255",
+                        errors[0]
+                    ));
+                }
+                if !map.is_empty() && errors[0] >= errors[1] {
+                    failures.push(format!(
+                        "{name} {method} {effect}: map=8 {errors:?} not worse"
+                    ));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert_clean(&ctx);
+}
+
+/// Without an effect nothing is built for them; with one, the maps and the pipelines that read
+/// them, named so.
+#[test]
+fn effects_are_built_only_when_asked_for() {
+    let ctx = context();
+    let scene = cluster();
+    let camera = scene.camera_or_default();
+    let mut r = Renderer::new(&ctx, &scene, (48, 48)).unwrap();
+    let sdf: Method = "sdf".parse().unwrap();
+    r.render(sdf, &camera).unwrap();
+    assert!(r.effect_maps().is_none());
+    assert!(
+        r.built_pipelines().iter().all(|p| !p.contains("with")),
+        "{:?}",
+        r.built_pipelines()
+    );
+    r.set_effects(&scene, Effects::parse("ao,map=4").unwrap())
+        .unwrap();
+    r.render(sdf, &camera).unwrap();
+    let maps = r.effect_maps().expect("maps built");
+    // 32 glyphs × ⌈25 / 2⌉ words + the 4-word header.
+    assert_eq!(maps.bytes(), (32 * 13 + 4) * 4);
+    assert!(
+        r.built_pipelines()
+            .iter()
+            .any(|p| p.ends_with("with ao,map=4")),
+        "{:?}",
+        r.built_pipelines()
+    );
+    // Methods without effects are refused while effects are on, drawn again once they are off.
+    let poly = "poly100".parse().unwrap();
+    assert!(r
+        .render(poly, &camera)
+        .unwrap_err()
+        .to_string()
+        .contains("sdf and analytic"));
+    r.set_effects(&scene, Effects::NONE).unwrap();
+    r.render(poly, &camera).unwrap();
+    assert_clean(&ctx);
+}
+
+/// The orthographic camera reads the same maps (they are view-independent).
+#[test]
+fn orthographic_views_match_the_reference_too() {
+    let ctx = context();
+    let mut scene = cluster();
+    scene.set_projection(glyphmarch::scene::Projection::Orthographic);
+    let size = (80, 80);
+    let camera = scene.camera_or_default();
+    let mut r = Renderer::new(&ctx, &scene, size).unwrap();
+    let method: Method = "analytic".parse().unwrap();
+    let without = r.render(method, &camera).unwrap();
+    let effects = Effects::parse("ao,shadows,map=16").unwrap();
+    r.set_effects(&scene, effects).unwrap();
+    let with = r.render(method, &camera).unwrap();
+    let factors = factor_image(
+        &scene,
+        &r.drawn_camera(&camera),
+        size,
+        without.near(),
+        effects,
+    );
+    let (err, n) = effect_error(&with, &without, &factors, scene.background);
+    eprintln!(
+        "orthographic ao,shadows: mean {:.3}/255, p99 {:.3}/255 over {n} px",
+        err.mean, err.p99
+    );
+    assert!(n > 1500 && err.mean <= 2.0, "{n} px, mean {}", err.mean);
+    assert_clean(&ctx);
+}
+
+/// The extremes with both effects on: needles, disks, tiny and huge glyphs, a huge glyph beside
+/// tiny ones, the eye inside a glyph. No non-finite depth or reference value, and no dark
+/// speckle: no pixel inside a glyph (its 8 neighbours covered too) darkened by the effects
+/// more than 0.15 below every one of its neighbours. The mean error against the exact
+/// reference stays within each case's stated bound (as measured with the default maps, 12:
+/// where glyphs much thinner than their spacing cast sharp shadows on each other, the maps'
+/// resolution is the limit, README "Effects").
+#[test]
+fn extremes_stay_free_of_nan_and_dark_speckles() {
+    let ctx = context();
+    let rot = DQuat::from_euler(glam::EulerRot::XYZ, 0.4, 0.7, 0.2);
+    let row = |n: usize, step: DVec3, radii: DVec3, scale: f64| -> Vec<Ellipsoid> {
+        (0..n)
+            .map(|k| {
+                let r = DQuat::from_rotation_z(0.3 * k as f64) * rot;
+                glyph(
+                    step * (k as f64 - (n as f64 - 1.0) / 2.0) * scale,
+                    r,
+                    radii * scale,
+                )
+            })
+            .collect()
+    };
+    let cam = |eye: DVec3, target: DVec3| Camera::new(eye, target, DVec3::Y, 40.0).unwrap();
+    // (name, glyphs, camera, largest mean error in 1/255)
+    let mut cases: Vec<(&str, Vec<Ellipsoid>, Camera, f64)> = vec![
+        (
+            "needles",
+            row(
+                7,
+                DVec3::new(0.15, 0.03, 0.0),
+                DVec3::new(0.5, 1e-3, 1e-3),
+                1.0,
+            ),
+            cam(DVec3::new(0.0, 0.15, 0.9), DVec3::ZERO),
+            5.0,
+        ),
+        (
+            "disks",
+            row(
+                7,
+                DVec3::new(0.0, 0.25, 0.1),
+                DVec3::new(1.0, 1.0, 1e-4),
+                1.0,
+            ),
+            cam(DVec3::new(0.5, 1.0, 5.0), DVec3::ZERO),
+            25.0,
+        ),
+        (
+            "tiny",
+            row(
+                9,
+                DVec3::new(1.0, 0.3, 0.2),
+                DVec3::new(0.6, 0.4, 0.3),
+                1e-9,
+            ),
+            cam(DVec3::new(0.0, 1e-9, 9e-9), DVec3::ZERO),
+            6.0,
+        ),
+        (
+            "huge",
+            row(9, DVec3::new(1.0, 0.3, 0.2), DVec3::new(0.6, 0.4, 0.3), 1e8),
+            cam(DVec3::new(0.0, 1e8, 9e8), DVec3::ZERO),
+            6.0,
+        ),
+    ];
+    let mut mixed = row(
+        9,
+        DVec3::new(1.0, 0.3, 0.2),
+        DVec3::new(0.6, 0.4, 0.3),
+        1e-3,
+    );
+    mixed.push(glyph(DVec3::new(0.0, -1e3, 0.0), rot, DVec3::splat(999.0)));
+    cases.push((
+        "huge beside tiny",
+        mixed,
+        cam(DVec3::new(0.0, 0.002, 0.012), DVec3::ZERO),
+        1.0,
+    ));
+    let mut inside = row(5, DVec3::new(1.2, 0.0, 0.0), DVec3::new(0.5, 0.4, 0.3), 1.0);
+    inside.push(glyph(
+        DVec3::new(0.0, 0.0, 2.0),
+        DQuat::IDENTITY,
+        DVec3::new(3.0, 3.0, 1.0),
+    ));
+    cases.push((
+        "eye inside a glyph",
+        inside,
+        cam(DVec3::new(0.0, 0.0, 2.2), DVec3::ZERO),
+        9.0,
+    ));
+    let size = (64, 64);
+    let effects = Effects::parse("ao,shadows").unwrap();
+    let mut failures = Vec::new();
+    for (name, glyphs, camera, bound) in cases {
+        let mut scene = Scene::from_json(r#"{"glyphs": []}"#).unwrap();
+        for g in &glyphs {
+            g.validate(name).unwrap();
+        }
+        scene.listed = glyphs;
+        scene.camera = Some(camera);
+        let mut r = Renderer::new(&ctx, &scene, size).unwrap();
+        for method in ["analytic", "sdf"] {
+            let method: Method = method.parse().unwrap();
+            r.set_effects(&scene, Effects::NONE).unwrap();
+            let without = r.render(method, &camera).unwrap();
+            r.set_effects(&scene, effects).unwrap();
+            let with = r.render(method, &camera).unwrap();
+            assert!(with.depth.iter().all(|d| d.is_finite()), "{name}: depth");
+            let factors = factor_image(&scene, &camera, size, without.near(), effects);
+            assert!(
+                factors.iter().flatten().all(|f| (0.0..=1.0).contains(f)),
+                "{name}: reference factors"
+            );
+            let (err, n) = effect_error(&with, &without, &factors, scene.background);
+            let speckles = dark_speckles(&with, &without, scene.background);
+            eprintln!(
+                "{name} {method}: mean {:.2}/255, p99 {:.2}/255 over {n} px, {speckles} speckles",
+                err.mean, err.p99
+            );
+            if n < 40 || err.mean > bound || speckles > 0 {
+                failures.push(format!(
+                    "{name} {method}: {n} px, mean {:.2} (bound {bound}), {speckles} speckles",
+                    err.mean
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert_clean(&ctx);
+}
+
+/// Pixels inside a glyph (all 8 neighbours covered) whose effect factor (colour with the
+/// effects over colour without, where that is bright enough to measure) is more than 0.15 below
+/// every neighbour's: isolated dark pixels, which smooth maps cannot make.
+fn dark_speckles(with: &RenderedImage, without: &RenderedImage, background: [f32; 3]) -> usize {
+    let (w, h) = (with.width as i64, with.height as i64);
+    let covered = with.coverage(background);
+    let sum = |img: &RenderedImage, k: usize| -> f64 {
+        img.rgba[4 * k..4 * k + 3].iter().map(|&v| v as f64).sum()
+    };
+    let factor = |k: usize| {
+        let base = sum(without, k);
+        (base >= 30.0).then(|| sum(with, k) / base)
+    };
+    let mut count = 0;
+    for j in 1..h - 1 {
+        for i in 1..w - 1 {
+            let k = (j * w + i) as usize;
+            let Some(f) = factor(k).filter(|_| covered[k]) else {
+                continue;
+            };
+            let mut lowest_neighbour = f64::INFINITY;
+            let mut all = true;
+            for (di, dj) in [
+                (-1, -1),
+                (0, -1),
+                (1, -1),
+                (-1, 0),
+                (1, 0),
+                (-1, 1),
+                (0, 1),
+                (1, 1),
+            ] {
+                let n = ((j + dj) * w + i + di) as usize;
+                match factor(n).filter(|_| covered[n]) {
+                    Some(g) => lowest_neighbour = lowest_neighbour.min(g),
+                    None => all = false,
+                }
+            }
+            if all && f < lowest_neighbour - 0.15 {
+                count += 1;
+            }
+        }
+    }
+    count
+}
