@@ -7,7 +7,8 @@
 // (denser near the surface) refined by golden-section search around the smallest; the shadow
 // a glyph casts on itself is left to the shaders (exact per pixel). The buffer starts with the
 // light and the penumbra sharpness (EFFECT_MAPS_HEADER words) for the vertex stages.
-// One invocation writes one 32-bit word: two map vertices.
+// One invocation computes one map vertex and ORs it into the (one or two) words that hold it;
+// the buffer is cleared first.
 #include "common/config.glsl"
 #include "common/glyph.glsl"
 #include "common/splat.glsl"
@@ -18,7 +19,7 @@ layout(local_size_x = 64) in;
 layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer Words {
     uint w[];
 };
-layout(buffer_reference, std430, buffer_reference_align = 4) writeonly buffer MapsOut {
+layout(buffer_reference, std430, buffer_reference_align = 4) buffer MapsOut {
     uint w[];
 };
 
@@ -148,23 +149,22 @@ vec2 evaluate(uint self, Glyph gi, uint v, uint n, bool want_ao, bool want_shado
 void main() {
     uint id = LINEAR_GROUP * 64u + gl_LocalInvocationID.x;
     uint n = push.counts.y;
-    uint words = effect_map_words(n);
-    uint self = id / words;
+    uint row = n + 1u;
+    uint vertices = row * row;
+    uint self = id / vertices;
     if (self >= push.counts.x) return;
-    uint word = id % words;
+    uint v = id % vertices;
     bool want_ao = (push.counts.z & 1u) != 0u;
     bool want_shadows = (push.counts.z & 2u) != 0u;
     Glyph gi = load_glyph(push.instances, self);
-    uint vertices = (n + 1u) * (n + 1u);
-    uint packed = 0u;
-    for (uint half_word = 0u; half_word < 2u; ++half_word) {
-        uint v = 2u * word + half_word;
-        if (v >= vertices) break;
-        vec2 f = evaluate(self, gi, v, n, want_ao, want_shadows);
-        uvec2 q = uvec2(round(clamp(f, 0.0, 1.0) * 255.0));
-        packed |= (q.x | (q.y << 8u)) << (16u * half_word);
-    }
-    push.maps.w[EFFECT_MAPS_HEADER + id] = packed;
+    vec2 f = evaluate(self, gi, v, n, want_ao, want_shadows);
+    uvec2 q = uvec2(round(clamp(f, 0.0, 1.0) * 255.0));
+    uint packed = q.x | (q.y << 8u);
+    uint i = v % row, j = v / row;
+    uint base = EFFECT_MAPS_HEADER + self * effect_map_words(n) + j * n;
+    // First of word (i, j), second of word (i − 1, j).
+    if (i < n) atomicOr(push.maps.w[base + i], packed);
+    if (i > 0u) atomicOr(push.maps.w[base + i - 1u], packed << 16u);
     if (id == 0u) {
         push.maps.w[0] = floatBitsToUint(push.light_cap.x);
         push.maps.w[1] = floatBitsToUint(push.light_cap.y);

@@ -136,8 +136,8 @@ fn effects_are_built_only_when_asked_for() {
         .unwrap();
     r.render(sdf, &camera).unwrap();
     let maps = r.effect_maps().expect("maps built");
-    // 32 glyphs × ⌈25 / 2⌉ words + the 4-word header.
-    assert_eq!(maps.bytes(), (32 * 13 + 4) * 4);
+    // 32 glyphs × 4 × 5 words (each row's pairs of vertices) + the 4-word header.
+    assert_eq!(maps.bytes(), (32 * 20 + 4) * 4);
     assert!(
         r.built_pipelines()
             .iter()
@@ -222,7 +222,7 @@ fn extremes_stay_free_of_nan_and_dark_speckles() {
                 1.0,
             ),
             cam(DVec3::new(0.0, 0.15, 0.9), DVec3::ZERO),
-            5.0,
+            3.0,
         ),
         (
             "disks",
@@ -233,7 +233,7 @@ fn extremes_stay_free_of_nan_and_dark_speckles() {
                 1.0,
             ),
             cam(DVec3::new(0.5, 1.0, 5.0), DVec3::ZERO),
-            25.0,
+            19.0,
         ),
         (
             "tiny",
@@ -244,13 +244,13 @@ fn extremes_stay_free_of_nan_and_dark_speckles() {
                 1e-9,
             ),
             cam(DVec3::new(0.0, 1e-9, 9e-9), DVec3::ZERO),
-            6.0,
+            3.0,
         ),
         (
             "huge",
             row(9, DVec3::new(1.0, 0.3, 0.2), DVec3::new(0.6, 0.4, 0.3), 1e8),
             cam(DVec3::new(0.0, 1e8, 9e8), DVec3::ZERO),
-            6.0,
+            3.0,
         ),
     ];
     let mut mixed = row(
@@ -276,7 +276,7 @@ fn extremes_stay_free_of_nan_and_dark_speckles() {
         "eye inside a glyph",
         inside,
         cam(DVec3::new(0.0, 0.0, 2.2), DVec3::ZERO),
-        9.0,
+        7.5,
     ));
     let size = (64, 64);
     let effects = Effects::parse("ao,shadows").unwrap();

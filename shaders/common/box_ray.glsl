@@ -125,7 +125,8 @@ float ray_depth(BoxRay r, float t) {
 }
 
 #ifdef EFFECT_MAPS
-// The shaded colour c of glyph `glyph` at unit-frame direction u, unit normal n (glyph frame),
+// The shaded colour c of glyph `glyph` at unit-frame direction u (any length), unit normal n
+// (glyph frame),
 // with the effects the pipeline was built for (EFFECT_AO, EFFECT_SHADOWS), still distinct from
 // the background (shading.glsl). v_light_local: the light in the glyph's frame.
 vec3 apply_effects(vec3 c, uint glyph, vec3 u, vec3 n) {
@@ -141,8 +142,8 @@ vec3 apply_effects(vec3 c, uint glyph, vec3 u, vec3 n) {
     const bool shadows = false;
     vec4 light = vec4(0.0);
 #endif
-    float f = effect_factor(frame.effect_maps, frame.effect_map_n, glyph, normalize(u), n, light,
-                            ao, shadows);
+    float f = effect_factor(frame.effect_maps, frame.effect_map_n, glyph, u, n, light, ao,
+                            shadows);
     return distinct_from_background(c * f);
 }
 #endif

@@ -8,7 +8,9 @@
 // 2j/N − 1) of the unit-sphere frame's direction; both halves of an edge of the octahedral
 // square name the same points, so bilinear interpolation is continuous across its folds. Each
 // vertex is 16 bits: AO factor (low byte) and the visibility S of the light past the other
-// glyphs (high byte), unorm. The buffer starts with EFFECT_MAPS_HEADER words: the light's
+// glyphs (high byte), unorm. Word (i, j), i < N, holds vertices (i, j) and (i + 1, j): a
+// lookup reads two words, one per row (per-lane loads are most of a lookup's cost on
+// lavapipe; the pairs store each inner vertex twice). The buffer starts with EFFECT_MAPS_HEADER words: the light's
 // direction (xyz, world) and the penumbra sharpness k, as f32 bits.
 //
 // A glyph's shadow on itself is exact per pixel instead: the glyph is convex, so along the
@@ -41,14 +43,12 @@ vec3 oct_decode(vec2 e) {
 
 // 32-bit words per glyph map of resolution n.
 uint effect_map_words(uint n) {
-    return ((n + 1u) * (n + 1u) + 1u) / 2u;
+    return n * (n + 1u);
 }
 
-// Vertex v of glyph g's map as (AO factor, S).
-vec2 effect_vertex(EffectMaps maps, uint base, uint v) {
-    uint word = maps.w[base + (v >> 1u)];
-    uint bits = (v & 1u) == 0u ? word & 0xFFFFu : word >> 16u;
-    return vec2(float(bits & 0xFFu), float(bits >> 8u)) / 255.0;
+// The two vertices of a word as (AO factor, S) each: xy the first, zw the second.
+vec4 effect_pair(uint word) {
+    return vec4(uvec4(word, word >> 8u, word >> 16u, word >> 24u) & 0xFFu) / 255.0;
 }
 
 // The light and k (the maps' header), read by the vertex stages.
@@ -63,7 +63,8 @@ float own_shadow(vec3 n, vec4 light_local) {
     return clamp(light_local.w * dot(n, light_local.xyz), 0.0, 1.0);
 }
 
-// The colour factor at unit-frame direction u of glyph g with unit normal n (glyph frame;
+// The colour factor at unit-frame direction u (any length: the octahedral map divides by its
+// L1 norm) of glyph g with unit normal n (glyph frame;
 // AO and/or shadows as `ao`, `shadows` say), the map bilinear between the four vertices
 // around u.
 float effect_factor(EffectMaps maps, uint n, uint g, vec3 u, vec3 normal, vec4 light_local,
@@ -72,13 +73,10 @@ float effect_factor(EffectMaps maps, uint n, uint g, vec3 u, vec3 normal, vec4 l
     vec2 cell = min(floor(c), vec2(float(n - 1u)));
     vec2 f = clamp(c - cell, 0.0, 1.0);
     uint i = uint(cell.x), j = uint(cell.y);
-    uint base = EFFECT_MAPS_HEADER + g * effect_map_words(n);
-    uint row = n + 1u;
-    vec2 v00 = effect_vertex(maps, base, j * row + i);
-    vec2 v10 = effect_vertex(maps, base, j * row + i + 1u);
-    vec2 v01 = effect_vertex(maps, base, (j + 1u) * row + i);
-    vec2 v11 = effect_vertex(maps, base, (j + 1u) * row + i + 1u);
-    vec2 v = mix(mix(v00, v10, f.x), mix(v01, v11, f.x), f.y);
+    uint word = EFFECT_MAPS_HEADER + g * effect_map_words(n) + j * n + i;
+    vec4 row0 = effect_pair(maps.w[word]);
+    vec4 row1 = effect_pair(maps.w[word + n]);
+    vec2 v = mix(mix(row0.xy, row0.zw, f.x), mix(row1.xy, row1.zw, f.x), f.y);
     float factor = 1.0;
     if (ao) factor *= v.x;
     if (shadows) factor *= 1.0 - SHADOW_STRENGTH * (1.0 - min(v.y, own_shadow(normal, light_local)));

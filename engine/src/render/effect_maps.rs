@@ -56,9 +56,10 @@ pub struct EffectFrameConstants {
 /// Words before the first glyph's map: the light and k (effects.glsl: EFFECT_MAPS_HEADER).
 pub const HEADER_WORDS: u64 = 4;
 
-/// 32-bit words of one glyph's map at resolution `n` (effects.glsl: effect_map_words).
+/// 32-bit words of one glyph's map at resolution `n` (effects.glsl: effect_map_words): each
+/// row's N pairs of neighbouring vertices.
 pub fn map_words(n: u32) -> u32 {
-    ((n + 1) * (n + 1)).div_ceil(2)
+    n * (n + 1)
 }
 
 /// For every glyph (bounding spheres in `spheres`, in instance order), the other glyphs whose
@@ -166,7 +167,7 @@ impl EffectMaps {
             ctx,
             "effect maps",
             bytes,
-            storage,
+            storage | vk::BufferUsageFlags::TRANSFER_DST,
             gpu_allocator::MemoryLocation::GpuOnly,
         )?;
         let pipeline = Pipeline::compute(
@@ -202,13 +203,25 @@ impl EffectMaps {
                 0,
             ],
         };
-        let invocations = count * words;
+        let invocations = count * ((n as u64 + 1) * (n as u64 + 1));
         let groups = u32::try_from(invocations.div_ceil(64)).map_err(|_| {
             Error::Scene(format!(
                 "--effects: {invocations} map words are more than one dispatch takes"
             ))
         })?;
         submit_once(ctx, "compute effect maps", |enc| {
+            // Each vertex is ORed into its words.
+            enc.fill_buffer(&maps, 0);
+            enc.memory_barrier(
+                (
+                    vk::PipelineStageFlags2::ALL_TRANSFER,
+                    vk::AccessFlags2::TRANSFER_WRITE,
+                ),
+                (
+                    vk::PipelineStageFlags2::COMPUTE_SHADER,
+                    vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::SHADER_STORAGE_WRITE,
+                ),
+            );
             enc.dispatch(&pipeline, &push, groups);
             // The maps are read by fragment shaders of later submissions.
             enc.memory_barrier(
