@@ -219,8 +219,9 @@ fn bench_with_the_orthographic_camera() {
     assert_ne!(covered(&ortho), covered(&persp));
 }
 
-/// `--effects ao` draws every cell with ambient occlusion and says so in summary.json and
-/// table.md; a run without says "none" and nothing.
+/// `--effects` draws each method with the effects; given twice, with and without them in the
+/// same run, one cell each (`sdf@ao+shadows` beside `sdf`), said in summary.json and table.md;
+/// a run without says "none" and nothing.
 #[test]
 fn bench_with_effects() {
     let run = |name: &str, extra: &[&str]| {
@@ -252,12 +253,51 @@ fn bench_with_effects() {
         let table = std::fs::read_to_string(dir.join("table.md")).unwrap();
         (common::read_json(&dir.join("summary.json")), table)
     };
-    let (with, table) = run("bench-effects", &["--effects", "ao,shadows"]);
-    assert_eq!(with["effects"], "ao,shadows");
-    assert!(table.contains("effects ao,shadows"), "{table}");
+    let names = |s: &serde_json::Value| -> Vec<(String, String, u64)> {
+        s["cells"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| {
+                (
+                    c["method"].as_str().unwrap().to_string(),
+                    c["effects"].as_str().unwrap().to_string(),
+                    c["bytes_per_glyph"].as_u64().unwrap(),
+                )
+            })
+            .collect()
+    };
+    let (both, table) = run(
+        "bench-effects",
+        &["--effects", "none", "--effects", "ao,shadows"],
+    );
+    assert_eq!(both["effects"], "none; ao,shadows");
+    assert!(table.contains("effects: none; ao,shadows"), "{table}");
+    assert!(table.contains("sdf@ao+shadows"), "{table}");
+    let cells = names(&both);
+    let s = |x: &str| x.to_string();
+    // 32-byte records, and 12 × 13 words of map per glyph with the effects.
+    assert_eq!(
+        cells,
+        vec![
+            (s("sdf"), s("none"), 32),
+            (s("sdf@ao+shadows"), s("ao,shadows"), 32 + 624),
+            (s("analytic"), s("none"), 32),
+            (s("analytic@ao+shadows"), s("ao,shadows"), 32 + 624),
+        ]
+    );
+    // The effects change what is drawn, not what is covered.
+    let covered: Vec<u64> = both["cells"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["covered_px"].as_u64().unwrap())
+        .collect();
+    assert!(covered[0] > 0 && covered[0] == covered[1], "{covered:?}");
     let (without, table) = run("bench-no-effects", &[]);
     assert_eq!(without["effects"], "none");
     assert!(!table.contains("effects"), "{table}");
+    assert_eq!(names(&without)[0].1, "none");
     let failing = binary::bin()
         .args([
             "bench",

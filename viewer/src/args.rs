@@ -550,9 +550,15 @@ pub struct BenchArgs {
     /// and a --scene alike (README, "Camera convention").
     #[arg(long)]
     pub projection: Option<glyphmarch::scene::Projection>,
-    /// Every cell with these effects (the maps computed once per scene, before timing).
-    #[command(flatten)]
-    pub effects: EffectsArgs,
+    /// Effects to draw each method with (ao, shadows, map=N, none; see `render`): given more
+    /// than once, each setting gets its own cells in the same run (`--effects none --effects
+    /// ao,shadows` times both, interleaved), named `METHOD@ao+shadows`. The maps are computed
+    /// once per scene and resolution, before any frame is timed.
+    #[arg(long, value_parser = parse_effects, action = clap::ArgAction::Append)]
+    pub effects: Vec<glyphmarch::scene::effects::Effects>,
+    /// The direction towards the light of the shadows, world X,Y,Z (see `render`).
+    #[arg(long, value_parser = parse_light, allow_hyphen_values = true)]
+    pub light: Option<glam::DVec3>,
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -621,10 +627,12 @@ impl BenchArgs {
             a.extend(["--projection".into(), p.name().into()]);
         }
         // The same: builds from before the effects do not know these.
-        if let Some(e) = self.effects.effects.filter(|e| e.any()) {
-            a.extend(["--effects".into(), e.to_string()]);
+        if self.effects.iter().any(|e| e.any()) {
+            for e in &self.effects {
+                a.extend(["--effects".into(), e.to_string()]);
+            }
         }
-        if let Some(l) = self.effects.light {
+        if let Some(l) = self.light {
             a.extend(["--light".into(), format!("{},{},{}", l.x, l.y, l.z)]);
         }
         Ok(a)

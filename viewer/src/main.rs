@@ -284,7 +284,9 @@ fn bench_config(a: &BenchArgs) -> Result<BenchConfig, Error> {
             if let Some(p) = a.projection {
                 scene.set_projection(p);
             }
-            a.effects.apply(&mut scene);
+            if a.light.is_some() {
+                scene.light = a.light;
+            }
             Some((name.display().to_string(), scene))
         }
         None => None,
@@ -302,8 +304,8 @@ fn bench_config(a: &BenchArgs) -> Result<BenchConfig, Error> {
         frames_per_cell: a.frames,
         cull: a.culling(),
         projection: a.projection,
-        effects: a.effects.effects(),
-        light: a.effects.light,
+        effects: a.effects.clone(),
+        light: a.light,
         ..Default::default()
     })
 }

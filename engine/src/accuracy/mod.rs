@@ -125,7 +125,8 @@ pub struct EffectRow {
     pub pixels: usize,
     /// Median GPU frame time with the effect, ms (the row's `gpu_ms_p50` is without it).
     pub gpu_ms_p50: Option<f64>,
-    /// Wall time to build the maps once (neighbour lists and the compute pass), ms.
+    /// Wall time to build the maps once (neighbour lists and the compute pass; both effects
+    /// at once, so both rows of a method name the same build), ms.
     pub maps_ms: f64,
     /// Bytes of the maps on the device.
     pub maps_bytes: u64,
@@ -444,9 +445,7 @@ pub fn run(
             for (effect, factors) in &effect_refs {
                 renderer.set_effects(scene, Effects::NONE)?;
                 let without = renderer.render(method, &camera)?;
-                let start = std::time::Instant::now();
                 renderer.set_effects(scene, *effect)?;
-                let maps_ms = start.elapsed().as_secs_f64() * 1e3;
                 let with = renderer.render(method, &camera)?;
                 let (err_255, pixels) =
                     effects::effect_error(&with, &without, factors, scene.background);
@@ -459,7 +458,7 @@ pub fn run(
                     err_255,
                     pixels,
                     gpu_ms_p50,
-                    maps_ms,
+                    maps_ms: maps.map_or(0.0, |m| m.build_ms),
                     maps_bytes: maps.map_or(0, |m| m.bytes()),
                 });
                 renderer.set_effects(scene, Effects::NONE)?;

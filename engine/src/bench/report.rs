@@ -110,7 +110,7 @@ pub fn markdown_table(summary: &BenchSummary) -> String {
     };
     let projection = match summary.effects.as_str() {
         "none" => projection,
-        e => format!("{projection}, effects {e}"),
+        e => format!("{projection}, effects: {e}"),
     };
     let mut s = format!(
         "Mean FPS (GPU ms p50 / p95) — {} ({}, {}), {}×{}, {per_cell}{projection}\n\n",

@@ -61,8 +61,9 @@ pub struct BenchConfig {
     /// The generated grids' projection (`None`: perspective); a user scene keeps its own
     /// camera's (the command line sets it on the scene).
     pub projection: Option<Projection>,
-    /// The effects every cell is drawn with (README, "Effects"; none by default).
-    pub effects: Effects,
+    /// The effect settings each method is drawn with, one cell each (README, "Effects";
+    /// empty: none only, today's cells).
+    pub effects: Vec<Effects>,
     /// The generated grids' light for the effects (`None`: the default; a user scene keeps
     /// its own, which the command line sets).
     pub light: Option<DVec3>,
@@ -98,7 +99,7 @@ impl Default for BenchConfig {
             frames_per_cell: None,
             cull: Culling::Frustum,
             projection: None,
-            effects: Effects::NONE,
+            effects: Vec::new(),
             light: None,
         }
     }
@@ -115,6 +116,14 @@ pub const MAX_ROUNDS: u32 = 10_000;
 pub const MAX_SECONDS_PER_CELL: f64 = 86_400.0;
 
 impl BenchConfig {
+    /// The effect settings each method runs with: `effects`, or none alone.
+    pub fn effect_settings(&self) -> Vec<Effects> {
+        match self.effects.is_empty() {
+            true => vec![Effects::NONE],
+            false => self.effects.clone(),
+        }
+    }
+
     /// Checks every number against its documented range (README, "bench options") before
     /// anything is allocated; an error names the option (exit status 2).
     pub fn validate(&self) -> Result<()> {
@@ -204,8 +213,12 @@ pub struct FrameSample {
 /// One (method, count) cell of a run, summarised over its timed frames.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CellResult {
-    /// Method name as on the command line.
+    /// Method name as on the command line; with effects, `@` and them (`sdf@ao+shadows`).
     pub method: String,
+    /// The effects it was drawn with, as `--effects` names them ("none" in summaries
+    /// written before effects existed).
+    #[serde(default = "no_effects")]
+    pub effects: String,
     /// Glyph count.
     pub count: usize,
     /// Timed frames.
@@ -275,8 +288,8 @@ pub struct BenchSummary {
     /// written before the orthographic camera: perspective).
     #[serde(default = "perspective")]
     pub projection: String,
-    /// The effects every cell was drawn with, as `--effects` names them ("none" in summaries
-    /// written before effects existed).
+    /// The effect settings of the run, as `--effects` names them, `; ` between settings
+    /// ("none" in summaries written before effects existed).
     #[serde(default = "no_effects")]
     pub effects: String,
     /// The user scene's label, or the generated grid's description.
@@ -338,6 +351,8 @@ pub trait Progress {
 /// One (method, count) cell while it is measured: its samples so far, over all its slices.
 struct Cell {
     method: Method,
+    /// The effects it is drawn with.
+    effects: Effects,
     count: usize,
     samples: Vec<FrameSample>,
     /// Timed wall-clock seconds so far.
@@ -348,6 +363,12 @@ struct Cell {
 }
 
 impl Cell {
+    /// Its name in the result files: the method's, and `@` with the effects when it has
+    /// any (`sdf@ao+shadows`), so cells of one method with and without them stay apart.
+    fn label(&self) -> String {
+        cell_label(self.method, self.effects)
+    }
+
     /// Appends one slice's frames, `(frame id, CPU period in ms)` in submission order, as
     /// samples with the GPU measurement of the finished frame of the same id (empty when the
     /// ring returned none for it).
@@ -359,7 +380,7 @@ impl Cell {
                 .map(|f| f.measurement)
                 .unwrap_or_default();
             self.samples.push(FrameSample {
-                method: self.method.name(),
+                method: self.label(),
                 count: self.count,
                 frame: self.samples.len() as u64,
                 cpu_ms,
@@ -435,17 +456,22 @@ impl Bench<'_> {
         let config = self.config;
         let mut renderer = Renderer::new(ctx, scene, config.size)?;
         renderer.set_culling(config.cull)?;
-        // The maps are made once per scene, before any frame is timed.
-        renderer.set_effects(scene, config.effects)?;
-        for m in &config.methods {
-            renderer.prepare(*m)?;
+        let settings = config.effect_settings();
+        // The maps are made once per scene and resolution, before any frame is timed.
+        for &effects in &settings {
+            renderer.set_effects(scene, effects)?;
+            for m in &config.methods {
+                renderer.prepare(*m)?;
+            }
         }
         let path = CameraPath::new(scene, config.rotation_period_s);
         let mut cells: Vec<Cell> = config
             .methods
             .iter()
-            .map(|&method| Cell {
+            .flat_map(|&method| settings.iter().map(move |&effects| (method, effects)))
+            .map(|(method, effects)| Cell {
                 method,
+                effects,
                 count,
                 samples: Vec::new(),
                 seconds: 0.0,
@@ -458,6 +484,8 @@ impl Bench<'_> {
             for k in 0..cells.len() {
                 let index = (k + round) % cells.len();
                 let cell = &mut cells[index];
+                // Cheap once the maps exist: it selects the pipelines that read them.
+                renderer.set_effects(scene, cell.effects)?;
                 if !cell.warmed_up {
                     self.warm_up(&renderer, cell, &path)?;
                 }
@@ -481,6 +509,7 @@ impl Bench<'_> {
                     .gpu_ms
                     .map_or("–".to_string(), |g| format!("{:.2}", g.p50))
             ));
+            renderer.set_effects(scene, cell.effects)?;
             let image = renderer.render(cell.method, &first_view)?;
             result.covered_px = Some(image.depth.iter().filter(|&&d| d > 0.0).count() as u64);
             results.push(result);
@@ -532,7 +561,7 @@ impl Bench<'_> {
         path: &CameraPath,
         round: usize,
     ) -> Result<()> {
-        let label = format!("{} × {}", cell.method, cell.count);
+        let label = format!("{} × {}", cell.label(), cell.count);
         let start = Instant::now();
         let mut last = start;
         let mut pending: Vec<(u64, f64)> = Vec::new();
@@ -572,7 +601,7 @@ impl Bench<'_> {
         super::instructions::dump_marker();
         if self.slice_log.active() {
             self.slice_log
-                .record(&cell.method.name(), cell.count, pending.len())?;
+                .record(&cell.label(), cell.count, pending.len())?;
         }
         // The last frame's period ends when the device has finished it.
         if let Some(&mut (_, ref mut cpu)) = pending.last_mut() {
@@ -610,7 +639,8 @@ pub fn run(
         Some((_, s)) => vec![s.ellipsoid_count()],
         None => config.counts.clone(),
     };
-    let total = config.seconds * (counts.len() * config.methods.len()) as f64;
+    let total = config.seconds
+        * (counts.len() * config.methods.len() * config.effect_settings().len()) as f64;
     progress.start(total);
     let rounds = config.rounds.max(1);
     let slice_log = super::instructions::SliceLog::from_env()?;
@@ -703,7 +733,12 @@ fn bench_summary(
         }
         .name()
         .into(),
-        effects: config.effects.to_string(),
+        effects: config
+            .effect_settings()
+            .iter()
+            .map(|e| e.to_string())
+            .collect::<Vec<_>>()
+            .join("; "),
         scene: match &config.scene {
             Some((label, _)) => label.clone(),
             None => format!("tensor_grid seed {} spacing 1 scale 0.9", config.seed),
@@ -726,6 +761,18 @@ fn perspective() -> String {
 
 fn no_effects() -> String {
     Effects::NONE.to_string()
+}
+
+/// A cell's name in the result files (`sdf`, `sdf@ao+shadows`, `analytic@ao+map=8`).
+pub fn cell_label(method: Method, effects: Effects) -> String {
+    match effects.any() {
+        true => format!(
+            "{}@{}",
+            method.name(),
+            effects.to_string().replace(',', "+")
+        ),
+        false => method.name(),
+    }
 }
 
 fn yes() -> bool {
@@ -760,7 +807,8 @@ fn summarize_cell(cell: &Cell, size: (u32, u32)) -> CellResult {
             .sum(),
     };
     CellResult {
-        method: cell.method.name(),
+        method: cell.label(),
+        effects: cell.effects.to_string(),
         count: cell.count,
         frames: s.len(),
         seconds: cell.seconds,
@@ -774,7 +822,15 @@ fn summarize_cell(cell: &Cell, size: (u32, u32)) -> CellResult {
         fragments_per_frame: mean_of(s.iter().map(|f| f.fragments)),
         vertices_per_frame: mean_of(s.iter().map(|f| f.vertices)),
         clipping_primitives_per_frame: mean_of(s.iter().map(|f| f.clipping_primitives)),
-        bytes_per_glyph: ELLIPSOID_INSTANCE_BYTES,
+        // With effects, each glyph's map besides its record.
+        bytes_per_glyph: ELLIPSOID_INSTANCE_BYTES
+            + match cell.effects.any() {
+                true => {
+                    4 * crate::render::effect_maps::map_words(cell.effects.map_resolution())
+                        as usize
+                }
+                false => 0,
+            },
         shared_bytes,
         instructions_per_frame: None,
         covered_px: None,

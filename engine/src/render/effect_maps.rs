@@ -111,28 +111,35 @@ pub fn neighbour_lists(
     Ok((offsets, list))
 }
 
-/// The effect maps of one scene's ellipsoids on the device.
+/// The effect maps of one scene's ellipsoids on the device: both effects, at one resolution.
 pub struct EffectMaps {
-    /// Which effects were asked for (and the map resolution).
-    pub effects: Effects,
+    /// Their resolution N.
+    pub resolution: u32,
     /// The parameters they were computed with.
     pub params: EffectParams,
     maps: Buffer,
     /// Entries in the neighbour lists the maps were built from.
     pub neighbour_entries: usize,
+    /// Wall time the build took (neighbour lists, upload, compute pass), ms.
+    pub build_ms: f64,
 }
 
 impl EffectMaps {
-    /// Computes the maps of `glyphs` (their bounding spheres in `spheres`, relative to the
-    /// same origin, in instance order).
+    /// Computes the maps of `glyphs` (their bounding spheres in `spheres`, in instance order)
+    /// at resolution `n`, ambient occlusion and shadows both.
     pub fn build(
         ctx: &Arc<Context>,
         glyphs: &InstanceBuffer,
         spheres: &[(DVec3, f64)],
         params: EffectParams,
-        effects: Effects,
+        n: u32,
     ) -> Result<Self> {
-        let n = effects.map_resolution();
+        let start = std::time::Instant::now();
+        let effects = Effects {
+            ao: true,
+            shadows: true,
+            map: Some(n),
+        };
         let words = map_words(n) as u64;
         let count = glyphs.count as u64;
         let (offsets, list) = neighbour_lists(spheres, &params, effects)?;
@@ -237,10 +244,11 @@ impl EffectMaps {
             );
         })?;
         Ok(EffectMaps {
-            effects,
+            resolution: n,
             params,
             maps,
             neighbour_entries: list.len(),
+            build_ms: start.elapsed().as_secs_f64() * 1e3,
         })
     }
 
@@ -254,7 +262,7 @@ impl EffectMaps {
         EffectFrameConstants {
             frame: *frame,
             maps: self.address(),
-            resolution: self.effects.map_resolution(),
+            resolution: self.resolution,
             pad: 0,
         }
     }

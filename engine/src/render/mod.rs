@@ -105,8 +105,9 @@ pub struct Renderer {
     labels: Option<LabelPass>,
     /// The effects frames are drawn with ([`Renderer::set_effects`]).
     effects: Effects,
-    /// Their per-glyph maps, built when an effect is first asked for.
-    effect_maps: Option<EffectMaps>,
+    /// Their per-glyph maps (both effects, one per resolution asked for), built when an effect
+    /// is first asked for: switching between ao, shadows and both rebuilds nothing.
+    effect_maps: Vec<EffectMaps>,
 }
 
 impl Renderer {
@@ -182,7 +183,7 @@ impl Renderer {
             underlay,
             labels: None,
             effects: Effects::NONE,
-            effect_maps: None,
+            effect_maps: Vec::new(),
         })
     }
 
@@ -272,9 +273,10 @@ impl Renderer {
     }
 
     /// Draws frames with `effects` from now on (README, "Effects"). The first time an effect is
-    /// asked for (or its settings change) every ellipsoid's effect map is computed, from
-    /// `scene`'s glyphs (the scene this renderer was made from) and its light; with no effect
-    /// nothing is built. They apply to the `sdf` and `analytic` methods, with frustum culling
+    /// asked for at a map resolution (or the scene's light changes) every ellipsoid's map is
+    /// computed, both effects at once, from `scene`'s glyphs (the scene this renderer was made
+    /// from) and its light; with no effect nothing is built. The maps of another light are
+    /// dropped: the device must be done with them (wait for the frames in flight first). They apply to the `sdf` and `analytic` methods, with frustum culling
     /// or none; cones are drawn without them.
     pub fn set_effects(&mut self, scene: &Scene, effects: Effects) -> Result<()> {
         if effects.any() {
@@ -282,12 +284,10 @@ impl Renderer {
                 return Err(effects_with_occlusion());
             }
             let params = scene.effect_params();
-            let current = self
-                .effect_maps
-                .as_ref()
-                .is_some_and(|m| m.effects == effects && m.params == params);
+            let resolution = effects.map_resolution();
+            self.effect_maps.retain(|m| m.params == params);
+            let current = self.effect_maps.iter().any(|m| m.resolution == resolution);
             if let (false, Some(glyphs)) = (current, &self.ellipsoids) {
-                self.effect_maps = None;
                 let spheres = self.instance_spheres(scene);
                 if spheres.len() != glyphs.count as usize {
                     return Err(crate::error::Error::Internal(format!(
@@ -296,8 +296,8 @@ impl Renderer {
                         glyphs.count
                     )));
                 }
-                self.effect_maps = Some(EffectMaps::build(
-                    &self.ctx, glyphs, &spheres, params, effects,
+                self.effect_maps.push(EffectMaps::build(
+                    &self.ctx, glyphs, &spheres, params, resolution,
                 )?);
             }
         }
@@ -310,9 +310,13 @@ impl Renderer {
         self.effects
     }
 
-    /// The effect maps, once built.
+    /// The effect maps the current effects read, once built.
     pub fn effect_maps(&self) -> Option<&EffectMaps> {
-        self.effect_maps.as_ref()
+        let resolution = self.effects.map_resolution();
+        self.effect_maps
+            .iter()
+            .find(|m| m.resolution == resolution)
+            .filter(|_| self.effects.any())
     }
 
     /// Every ellipsoid's bounding sphere (centre, largest radius) in instance order: the
@@ -606,7 +610,7 @@ impl Renderer {
             };
             if let Some((shader, proxy)) = proxy_shader(method) {
                 let effects = self.effects_for(method);
-                let maps = self.effect_maps.as_ref().filter(|_| effects.any());
+                let maps = self.effect_maps().filter(|_| effects.any());
                 if let Some(p) = self
                     .proxies
                     .iter()
