@@ -216,6 +216,8 @@ def render(
     underlay_window: Optional[Tuple[float, float]] = None,
     cull: str = "frustum",
     labels: bool = False,
+    effects: Optional[str] = None,
+    light: Optional[Tuple[float, float, float]] = None,
     encoding: str = "linear",
     device: Optional[str] = None,
 ) -> np.ndarray:
@@ -301,6 +303,13 @@ def render(
         Which glyphs are skipped before drawing (the image is the same).
     labels : bool
         Draw orientation letters (R/L, A/P, S/I) at the edges.
+    effects : str, optional
+        ``"ao"``, ``"shadows"``, ``"ao,shadows"`` (``",map=N"`` for the per-glyph maps'
+        resolution, default 12): ambient occlusion and soft shadows, for the sdf and analytic
+        methods (``--effects``; the README's "Effects").
+    light : (float, float, float), optional
+        The direction towards the shadows' light, world coordinates (``--light``; default over
+        the camera's left shoulder).
     encoding : {"linear", "srgb"}
         ``"linear"``: the rendered values (the command line's PNG, what tests measure);
         ``"srgb"``: sRGB-encoded for display (``--encoding srgb``).
@@ -362,6 +371,8 @@ def render(
         bool(labels),
         encoding,
         device,
+        effects,
+        None if light is None else tuple(float(x) for x in light),
     )
     _warn(messages)
     return image

@@ -30,6 +30,8 @@ def render(
     labels: bool,
     encoding: str,
     device: Optional[str],
+    effects: Optional[str] = ...,
+    light: Optional[Tuple[float, float, float]] = ...,
 ) -> Tuple[np.ndarray, List[str]]: ...
 def info(field: Dict[str, Any]) -> Tuple[str, List[str]]: ...
 def fit(

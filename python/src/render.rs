@@ -3,6 +3,7 @@
 
 use glam::DVec3;
 use glyphmarch::render::Culling;
+use glyphmarch::scene::effects::{check_light, Effects};
 use glyphmarch::scene::info::SceneInfo;
 use glyphmarch::scene::view::VIEW_FOV_DEG;
 use glyphmarch::scene::{AnatomicalView, Camera, Projection, DEFAULT_SIZE};
@@ -22,7 +23,7 @@ type CameraArgs = ([f64; 3], [f64; 3], [f64; 3], f64);
 /// Renders a tensor field held in numpy arrays; see `glyphmarch.render`. Returns the (H, W, 3)
 /// uint8 image and the field's warnings.
 #[pyfunction]
-#[pyo3(signature = (field, method, size, view, radiological, camera, projection, background, cull, labels, encoding, device))]
+#[pyo3(signature = (field, method, size, view, radiological, camera, projection, background, cull, labels, encoding, device, effects=None, light=None))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn render<'py>(
     py: Python<'py>,
@@ -38,9 +39,19 @@ pub(crate) fn render<'py>(
     labels: bool,
     encoding: String,
     device: Option<String>,
+    effects: Option<String>,
+    light: Option<[f64; 3]>,
 ) -> PyResult<(Bound<'py, PyArrayDyn<u8>>, Vec<String>)> {
     // The arguments first, in the command line's order, before any data is looked at.
     let method: Method = method.parse().map_err(|e| engine_error(py, e))?;
+    let effects = match effects {
+        Some(e) => Effects::parse(&e).map_err(|e| engine_error(py, e))?,
+        None => Effects::NONE,
+    };
+    let light = light
+        .map(|l| check_light("light", l))
+        .transpose()
+        .map_err(|e| engine_error(py, e))?;
     let culling = Culling::parse(&cull).ok_or_else(|| {
         input_error(
             py,
@@ -126,12 +137,16 @@ pub(crate) fn render<'py>(
         if let Some(b) = background {
             scene.background = b;
         }
+        if light.is_some() {
+            scene.light = light;
+        }
         let warnings: Vec<String> = scene.warnings().map(str::to_string).collect();
         let ctx = context(device.as_deref())?;
         let image = validated(&ctx, || {
             let mut renderer = Renderer::new(&ctx, &scene, size)?;
             renderer.set_culling(culling)?;
             renderer.set_orientation_labels(labels)?;
+            renderer.set_effects(&scene, effects)?;
             renderer.render(method, &scene.camera_or_default())
         })?;
         let lut = srgb.then(glyphmarch::render::target::srgb_lut);

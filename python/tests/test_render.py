@@ -81,6 +81,28 @@ def test_views_match_the_cli(synthetic, cli, view, radiological, extra):
     assert_same_image(image, png, size)
 
 
+def test_effects_match_the_cli(synthetic, cli):
+    d, a, f = synthetic
+    size = (90, 90)
+    image = glyphmarch.render(
+        a["evals"], a["evecs"], AFFINE, size=size, effects="ao,shadows", light=(0, 1, 0.5),
+    )
+    png = d / "cli-effects.png"
+    cli("render", "--evals", f["evals"], "--evecs", f["evecs"], "--size", "90x90",
+        "--effects", "ao,shadows", "--light", "0,1,0.5", "--out", png)
+    assert_same_image(image, png, size)
+    plain = glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size)
+    assert (plain != image).any()
+    with pytest.raises(glyphmarch.InputError, match="applies to the sdf and analytic"):
+        glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="ao",
+                          method="poly100")
+    with pytest.raises(glyphmarch.InputError, match="unknown effect"):
+        glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="fog")
+    with pytest.raises(glyphmarch.InputError, match="non-zero"):
+        glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="shadows",
+                          light=(0, 0, 0))
+
+
 def test_tensor_mask_cones_and_options_match_the_cli(synthetic, cli):
     d, a, f = synthetic
     size = (100, 70)
