@@ -174,39 +174,43 @@ fn short_bench_writes_four_consistent_files() {
     assert!(svg.contains("5th–95th percentile"), "error bars explained");
 }
 
+/// A two-frame bench of `methods` on 64 glyphs at 96×80 with `extra` options, validation on,
+/// into a fresh folder `name`: its summary.json and table.md.
+fn tiny_bench(name: &str, methods: &str, extra: &[&str]) -> (serde_json::Value, String) {
+    let dir = fresh_output_dir(name);
+    let out = binary::bin()
+        .args([
+            "bench",
+            "--methods",
+            methods,
+            "--counts",
+            "64",
+            "--frames",
+            "2",
+        ])
+        .args([
+            "--warmup-frames",
+            "1",
+            "--size",
+            "96x80",
+            "--quiet",
+            "--validation",
+        ])
+        .args(extra)
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    binary::assert_succeeded(&out);
+    let table = std::fs::read_to_string(dir.join("table.md")).unwrap();
+    (common::read_json(&dir.join("summary.json")), table)
+}
+
 /// `--projection orthographic` benches the grids with the orthographic camera and says so in
 /// summary.json and table.md; the default run says perspective.
 #[test]
 fn bench_with_the_orthographic_camera() {
-    let run = |name: &str, extra: &[&str]| {
-        let dir = fresh_output_dir(name);
-        let out = binary::bin()
-            .args([
-                "bench",
-                "--methods",
-                "sdf,splat",
-                "--counts",
-                "64",
-                "--frames",
-                "2",
-            ])
-            .args([
-                "--warmup-frames",
-                "1",
-                "--size",
-                "96x80",
-                "--quiet",
-                "--validation",
-            ])
-            .args(extra)
-            .arg("--out")
-            .arg(&dir)
-            .output()
-            .unwrap();
-        binary::assert_succeeded(&out);
-        let table = std::fs::read_to_string(dir.join("table.md")).unwrap();
-        (common::read_json(&dir.join("summary.json")), table)
-    };
+    let run = |name: &str, extra: &[&str]| tiny_bench(name, "sdf,splat", extra);
     let (ortho, table) = run("bench-ortho", &["--projection", "orthographic"]);
     assert_eq!(ortho["projection"], "orthographic");
     assert!(table.contains("orthographic camera"), "{table}");
@@ -224,35 +228,7 @@ fn bench_with_the_orthographic_camera() {
 /// a run without says "none" and nothing.
 #[test]
 fn bench_with_effects() {
-    let run = |name: &str, extra: &[&str]| {
-        let dir = fresh_output_dir(name);
-        let out = binary::bin()
-            .args([
-                "bench",
-                "--methods",
-                "sdf,analytic",
-                "--counts",
-                "64",
-                "--frames",
-                "2",
-            ])
-            .args([
-                "--warmup-frames",
-                "1",
-                "--size",
-                "96x80",
-                "--quiet",
-                "--validation",
-            ])
-            .args(extra)
-            .arg("--out")
-            .arg(&dir)
-            .output()
-            .unwrap();
-        binary::assert_succeeded(&out);
-        let table = std::fs::read_to_string(dir.join("table.md")).unwrap();
-        (common::read_json(&dir.join("summary.json")), table)
-    };
+    let run = |name: &str, extra: &[&str]| tiny_bench(name, "sdf,analytic", extra);
     let names = |s: &serde_json::Value| -> Vec<(String, String, u64)> {
         s["cells"]
             .as_array()

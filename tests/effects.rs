@@ -5,19 +5,13 @@
 mod common;
 
 use common::{assert_clean, context};
-use glam::{DMat3, DQuat, DVec3, Vec3};
+use glam::{DQuat, DVec3, Vec3};
 use glyphmarch::accuracy::effects::{effect_error, factor_image};
 use glyphmarch::scene::effects::Effects;
 use glyphmarch::{Camera, Ellipsoid, Method, RenderedImage, Renderer, Scene};
 
 fn glyph(center: DVec3, rotation: DQuat, radii: DVec3) -> Ellipsoid {
-    let m = DMat3::from_quat(rotation);
-    Ellipsoid {
-        center,
-        axes: [m.x_axis, m.y_axis, m.z_axis],
-        radii,
-        color: Vec3::new(0.9, 0.7, 0.4),
-    }
+    common::rotated_ellipsoid(center, rotation, radii, Vec3::new(0.9, 0.7, 0.4))
 }
 
 /// A 4×4×2 block of touching, variously oriented ellipsoids: every glyph has neighbours

@@ -20,13 +20,7 @@ use glyphmarch::{Camera, Ellipsoid, Method, Renderer, Scene, SdfSettings};
 const SIZE: (u32, u32) = (128, 128);
 
 fn glyph(center: DVec3, rotation: DQuat, radii: DVec3) -> Ellipsoid {
-    let m = DMat3::from_quat(rotation);
-    Ellipsoid {
-        center,
-        axes: [m.x_axis, m.y_axis, m.z_axis],
-        radii,
-        color: Vec3::new(0.9, 0.6, 0.3),
-    }
+    common::rotated_ellipsoid(center, rotation, radii, Vec3::new(0.9, 0.6, 0.3))
 }
 
 fn oblique() -> DQuat {

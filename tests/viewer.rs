@@ -503,6 +503,20 @@ fn keys_switch_methods_and_build_each_pipeline_once() {
     assert!(yellow(&shown) > 100, "cones missing when shown");
 }
 
+/// `glyphmarch render SCENE --method sdf --size 320x240 --validation ARGS --out OUT`, what the
+/// scripted windows' screenshots are compared with, read back.
+fn render_sdf_320x240(scene: &Path, args: &[&str], out: &Path) -> Png {
+    let mut cmd = bin();
+    cmd.arg("render")
+        .arg(scene)
+        .args(["--method", "sdf", "--size", "320x240", "--validation"])
+        .args(args)
+        .arg("--out")
+        .arg(out);
+    assert_clean_run(&run(cmd));
+    read_png(out)
+}
+
 /// Keys `o` and `l`: the window switches to the orthographic camera and draws the orientation
 /// letters, and its screenshot is then the headless `render --projection orthographic
 /// --labels` (the letters' pixels exactly, the glyphs' coverage to IoU 0.99); `--labels` and
@@ -532,27 +546,12 @@ fn keys_switch_projection_and_letters() {
     assert!(stderr.contains("projection: perspective"), "{stderr}");
     let ortho_shot = read_png(&dir.join("glyphmarch-view-000.png"));
     let persp_shot = read_png(&dir.join("glyphmarch-view-001.png"));
-    let render = |args: &[&str], out: &str| {
-        let out = dir.join(out);
-        let mut cmd = bin();
-        cmd.arg("render")
-            .arg(&scene)
-            .args([
-                "--method",
-                "sdf",
-                "--size",
-                "320x240",
-                "--labels",
-                "--validation",
-            ])
-            .args(args)
-            .arg("--out")
-            .arg(&out);
-        assert_clean_run(&run(cmd));
-        read_png(&out)
-    };
-    let ortho = render(&["--projection", "orthographic"], "render_ortho_labels.png");
-    let persp = render(&[], "render_persp_labels.png");
+    let ortho = render_sdf_320x240(
+        &scene,
+        &["--labels", "--projection", "orthographic"],
+        &dir.join("render_ortho_labels.png"),
+    );
+    let persp = render_sdf_320x240(&scene, &["--labels"], &dir.join("render_persp_labels.png"));
     let ink = |img: &Png| -> Vec<usize> {
         (0..img.rgba.len() / 4)
             .filter(|&k| img.rgba[4 * k..4 * k + 3] == [235, 235, 235])
@@ -785,20 +784,12 @@ fn keys_toggle_effects() {
     assert!(stderr.contains("effects: poly100 has none"), "{stderr}");
     let with_shot = read_png(&dir.join("glyphmarch-view-000.png"));
     let without_shot = read_png(&dir.join("glyphmarch-view-001.png"));
-    let render = |args: &[&str], out: &str| {
-        let out = dir.join(out);
-        let mut cmd = bin();
-        cmd.arg("render")
-            .arg(&scene)
-            .args(["--method", "sdf", "--size", "320x240", "--validation"])
-            .args(args)
-            .arg("--out")
-            .arg(&out);
-        assert_clean_run(&run(cmd));
-        read_png(&out)
-    };
-    let with = render(&["--effects", "ao,shadows"], "render_effects.png");
-    let without = render(&[], "render_plain.png");
+    let with = render_sdf_320x240(
+        &scene,
+        &["--effects", "ao,shadows"],
+        &dir.join("render_effects.png"),
+    );
+    let without = render_sdf_320x240(&scene, &[], &dir.join("render_plain.png"));
     let mean_diff = |a: &Png, b: &Png| -> f64 {
         let s: f64 = a
             .rgba

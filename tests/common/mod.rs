@@ -59,6 +59,22 @@ pub fn context() -> Arc<Context> {
     .expect("a Vulkan device with VK_LAYER_KHRONOS_validation (install mesa-vulkan-drivers and vulkan-validationlayers)")
 }
 
+/// An ellipsoid at `center` whose axes are `rotation`'s columns.
+pub fn rotated_ellipsoid(
+    center: DVec3,
+    rotation: glam::DQuat,
+    radii: DVec3,
+    color: glam::Vec3,
+) -> Ellipsoid {
+    let m = glam::DMat3::from_quat(rotation);
+    Ellipsoid {
+        center,
+        axes: [m.x_axis, m.y_axis, m.z_axis],
+        radii,
+        color,
+    }
+}
+
 /// Asserts that the validation layer reported no errors and no warnings during the test.
 pub fn assert_clean(ctx: &Context) {
     let v = ctx.validation();
