@@ -84,7 +84,10 @@ vec2 evaluate(uint self, Glyph gi, uint v, uint n, bool want_ao, bool want_shado
         vec3 rel = gj.center - gi.center;
         float reach = max(max(gj.radii.x, gj.radii.y), gj.radii.z) + cap;
         mat3 Rt = transpose(gj.R);
-        if (want_ao && j != self && segment_distance(rel, p, p + D * nrm) <= reach) {
+        // The lists hold the other glyphs only: a glyph neither occludes itself (convex) nor
+        // is in its own map's shadow (the shaders compute that exactly per pixel,
+        // effects.glsl: own_shadow).
+        if (want_ao && segment_distance(rel, p, p + D * nrm) <= reach) {
             for (uint k = 0u; k < AO_TAPS; ++k) {
                 vec3 x = p + (D * (float(k) + 0.5) / float(AO_TAPS)) * nrm;
                 if (length(x - rel) <= reach) {
@@ -92,10 +95,7 @@ vec2 evaluate(uint self, Glyph gi, uint v, uint n, bool want_ao, bool want_shado
                 }
             }
         }
-        // The glyph's own shadow (its terminator) is not in the map: the shaders compute it
-        // exactly per pixel (effects.glsl: own_shadow).
-        if (want_shadows && j != self
-            && segment_distance(rel, p, p + T * push.light_cap.xyz) <= reach) {
+        if (want_shadows && segment_distance(rel, p, p + T * push.light_cap.xyz) <= reach) {
             float best = 1.0;
             uint best_m = 0u;
             for (uint m = 0u; m < SHADOW_SAMPLES; ++m) {

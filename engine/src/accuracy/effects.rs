@@ -37,15 +37,7 @@ impl EffectScene {
             .iter()
             .map(|g| (g.center, g.radii.max_element()))
             .collect();
-        let cap = params.cap();
-        let mut radii: Vec<f64> = spheres.iter().map(|s| s.1).collect();
-        let median = if radii.is_empty() {
-            1.0
-        } else {
-            let mid = radii.len() / 2;
-            *radii.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1
-        };
-        let grid = GlyphGrid::new(spheres, cap, 2.0 * (median + cap).max(1e-30));
+        let grid = GlyphGrid::with_median_cells(spheres, params.cap());
         EffectScene {
             glyphs,
             grid,
@@ -155,6 +147,17 @@ pub fn factor_image(
     effects: Effects,
 ) -> Vec<Option<f64>> {
     let hits = exact_image(scene, camera, size, near);
+    factors_at(scene, camera, size, &hits, effects)
+}
+
+/// [`factor_image`] at exact hits already cast (`exact_image`'s, for `camera` and `size`).
+pub fn factors_at(
+    scene: &Scene,
+    camera: &Camera,
+    size: (u32, u32),
+    hits: &[Option<ExactHit>],
+    effects: Effects,
+) -> Vec<Option<f64>> {
     let fx = EffectScene::new(scene);
     let (w, _) = size;
     let (f, _, _) = camera.basis();

@@ -399,8 +399,20 @@ pub fn run(
         build: Some(crate::bench::runner::BuildInfo::current()),
         date: String::new(),
     };
-    // Each effect alone, its exact factors computed once (the CPU reference, f64).
+    // Each effect alone, its exact factors computed once (the CPU reference, f64) at the exact
+    // hits: the reference's own when it is the CPU's, else cast once here.
     let mut effect_refs = Vec::new();
+    let drawn = renderer.drawn_camera(&camera);
+    let exact_hits = match (config.effects.any(), reference.truth) {
+        (false, _) => None,
+        (true, Truth::Cpu) => Some(std::borrow::Cow::Borrowed(&reference.hits)),
+        (true, _) => Some(std::borrow::Cow::Owned(exact::exact_image(
+            scene,
+            &drawn,
+            config.size,
+            renderer.near_plane(&camera),
+        ))),
+    };
     let map = config.effects.map;
     let alone = [
         (
@@ -430,8 +442,8 @@ pub fn run(
             "shadows"
         };
         progress(&format!("exact {name} of every pixel at {w}×{h}…"));
-        let near = renderer.near_plane(&camera);
-        let factors = effects::factor_image(scene, &camera, config.size, near, effect);
+        let hits = exact_hits.as_deref().map_or(&[][..], |h| h.as_slice());
+        let factors = effects::factors_at(scene, &drawn, config.size, hits, effect);
         effect_refs.push((effect, factors));
     }
     let mut rows = Vec::new();
@@ -442,13 +454,12 @@ pub fn run(
         row.method = name.clone();
         row.gpu_ms_p50 = time_method(ctx, &mut renderer, method, &camera, config.timing_frames)?;
         if matches!(method, Method::Sdf(_) | Method::Analytic(_)) {
+            // `img` is the method without effects.
             for (effect, factors) in &effect_refs {
-                renderer.set_effects(scene, Effects::NONE)?;
-                let without = renderer.render(method, &camera)?;
                 renderer.set_effects(scene, *effect)?;
                 let with = renderer.render(method, &camera)?;
                 let (err_255, pixels) =
-                    effects::effect_error(&with, &without, factors, scene.background);
+                    effects::effect_error(&with, &img, factors, scene.background);
                 let gpu_ms_p50 =
                     time_method(ctx, &mut renderer, method, &camera, config.timing_frames)?;
                 let maps = renderer.effect_maps();

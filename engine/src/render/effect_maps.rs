@@ -72,11 +72,7 @@ pub fn neighbour_lists(
     effects: Effects,
 ) -> Result<(Vec<u32>, Vec<u32>)> {
     let cap = params.cap();
-    let mut radii: Vec<f64> = spheres.iter().map(|s| s.1).collect();
-    let mid = radii.len() / 2;
-    let median = *radii.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1;
-    let cell = 2.0 * (median + cap).max(1e-30);
-    let grid = GlyphGrid::new(spheres.to_vec(), cap, cell);
+    let grid = GlyphGrid::with_median_cells(spheres.to_vec(), cap);
     let (d, t, l) = (params.ao_reach, params.shadow_reach, params.light);
     let mut offsets = Vec::with_capacity(spheres.len() + 1);
     let mut list = Vec::new();

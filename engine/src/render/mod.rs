@@ -30,7 +30,7 @@ pub use target::{Attachments, RenderTarget, RenderedImage};
 
 use crate::error::Result;
 use crate::scene::camera::{DepthMap, Projection};
-use crate::scene::effects::Effects;
+use crate::scene::effects::{EffectParams, Effects};
 use crate::scene::{Camera, EllipsoidInstance, FrameConstants, Scene};
 use crate::vk::command::{submit_once, Encoder, RenderPass};
 use crate::vk::{Context, Image};
@@ -108,6 +108,8 @@ pub struct Renderer {
     /// Their per-glyph maps (both effects, one per resolution asked for), built when an effect
     /// is first asked for: switching between ao, shadows and both rebuilds nothing.
     effect_maps: Vec<EffectMaps>,
+    /// The scene's effect parameters, read once (its glyphs and light do not change).
+    effect_params: Option<EffectParams>,
 }
 
 impl Renderer {
@@ -184,6 +186,7 @@ impl Renderer {
             labels: None,
             effects: Effects::NONE,
             effect_maps: Vec::new(),
+            effect_params: None,
         })
     }
 
@@ -273,19 +276,20 @@ impl Renderer {
     }
 
     /// Draws frames with `effects` from now on (README, "Effects"). The first time an effect is
-    /// asked for at a map resolution (or the scene's light changes) every ellipsoid's map is
-    /// computed, both effects at once, from `scene`'s glyphs (the scene this renderer was made
-    /// from) and its light; with no effect nothing is built. The maps of another light are
-    /// dropped: the device must be done with them (wait for the frames in flight first). They apply to the `sdf` and `analytic` methods, with frustum culling
+    /// asked for at a map resolution every ellipsoid's map is computed, both effects at once,
+    /// from `scene`'s glyphs (the scene this renderer was made from) and its light, read the
+    /// first time; with no effect nothing is built. Switching between effects whose maps exist
+    /// builds nothing. They apply to the `sdf` and `analytic` methods, with frustum culling
     /// or none; cones are drawn without them.
     pub fn set_effects(&mut self, scene: &Scene, effects: Effects) -> Result<()> {
         if effects.any() {
             if self.culling == Culling::Occlusion {
                 return Err(effects_with_occlusion());
             }
-            let params = scene.effect_params();
+            let params = *self
+                .effect_params
+                .get_or_insert_with(|| scene.effect_params());
             let resolution = effects.map_resolution();
-            self.effect_maps.retain(|m| m.params == params);
             let current = self.effect_maps.iter().any(|m| m.resolution == resolution);
             if let (false, Some(glyphs)) = (current, &self.ellipsoids) {
                 let spheres = self.instance_spheres(scene);
@@ -442,7 +446,7 @@ impl Renderer {
         if self.ellipsoids.is_none() {
             return Ok(());
         }
-        if self.effects.any() && self.effects_for(method) != self.effects {
+        if self.effects.any() && !Self::has_effects(method) {
             return Err(crate::error::Error::Usage(format!(
                 "--effects {} applies to the sdf and analytic methods, not {method}",
                 self.effects

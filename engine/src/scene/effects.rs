@@ -165,6 +165,15 @@ impl EffectParams {
     }
 }
 
+/// The median of `values` (the scene unit ℓ of the glyphs' largest radii), `None` for none.
+pub fn median(mut values: Vec<f64>) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mid = values.len() / 2;
+    Some(*values.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1)
+}
+
 /// The default light for a camera basis (forward f, right r, up u): over the viewer's left
 /// shoulder, so shadows fall down and to the right, in front of the glyphs.
 pub fn default_light(f: DVec3, r: DVec3, u: DVec3) -> DVec3 {

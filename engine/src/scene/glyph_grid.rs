@@ -95,6 +95,14 @@ impl GlyphGrid {
             })
     }
 
+    /// The grid of `spheres` grown by `reach`, its cells twice the median radius plus the
+    /// reach (a few glyphs per cell in a dense field).
+    pub fn with_median_cells(spheres: Vec<(DVec3, f64)>, reach: f64) -> Self {
+        let median = super::effects::median(spheres.iter().map(|s| s.1).collect()).unwrap_or(1.0);
+        let cell = 2.0 * (median + reach).max(1e-30);
+        Self::new(spheres, reach, cell)
+    }
+
     /// Glyph `i`'s bounding sphere.
     pub fn sphere(&self, i: u32) -> (DVec3, f64) {
         self.spheres[i as usize]

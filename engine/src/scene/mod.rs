@@ -495,13 +495,8 @@ impl Scene {
     /// radius of the ellipsoids, the scene's light or the default one of the camera as it is
     /// now (fixed in the world from then on).
     pub fn effect_params(&self) -> effects::EffectParams {
-        let mut radii: Vec<f64> = self.ellipsoids().map(|e| e.radii.max_element()).collect();
-        let unit = if radii.is_empty() {
-            1.0
-        } else {
-            let mid = radii.len() / 2;
-            *radii.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1
-        };
+        let unit = effects::median(self.ellipsoids().map(|e| e.radii.max_element()).collect())
+            .unwrap_or(1.0);
         let light = self.light.unwrap_or_else(|| {
             let (f, r, u) = self.camera_or_default().basis();
             effects::default_light(f, r, u)
