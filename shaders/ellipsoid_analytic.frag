@@ -33,7 +33,11 @@ void main() {
     color = apply_effects(color, v_glyph, p * inv_r, normalize(n));
 #endif
     out_color = vec4(color, 1.0);
-    gl_FragDepth = ray_depth(ray, ray.t_start + s);
+    float depth = ray_depth(ray, ray.t_start + s);
+    gl_FragDepth = depth;
+#ifdef EFFECT_AA
+    aa_record(depth);
+#endif
 #ifdef DEBUG_OUTPUTS
     out_debug = debug_output(normalize(v_to_world * n), 0.0, max(max(v_radii.x, v_radii.y), v_radii.z));
 #endif

@@ -29,8 +29,8 @@ layout(location = 3) flat out vec3 v_color;
 layout(location = 4) flat out vec3 v_forward_local;
 layout(location = 5) flat out uint v_inside;
 layout(location = 10) flat out float v_size_px;
-#ifdef EFFECT_MAPS
-layout(location = 11) flat out uint v_glyph;  // the record's index: its effect map
+#ifdef GLYPH_INDEX
+layout(location = 11) flat out uint v_glyph;  // the record's index: its effect map, its id
 #endif
 #ifdef EFFECT_SHADOWS
 layout(location = 12) flat out vec4 v_light_local;  // the light, glyph frame (w: penumbra k)
@@ -73,7 +73,7 @@ void main() {
     v_forward_local = forward_local;
     v_inside = inside ? 1u : 0u;
     v_size_px = size_on_screen_px(radii, eye_local);
-#ifdef EFFECT_MAPS
+#ifdef GLYPH_INDEX
     v_glyph = gl_InstanceIndex;
 #endif
 #ifdef EFFECT_SHADOWS

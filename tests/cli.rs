@@ -329,7 +329,7 @@ fn srgb_encoding_is_the_transfer_function_of_the_linear_image() {
 #[test]
 fn effects_options_are_checked() {
     let cases: [(&[&str], &str); 7] = [
-        (&["--effects", "aa"], "antialiasing is not implemented yet"),
+        (&["--effects", "aa=1"], "samples per silhouette pixel"),
         (&["--effects", "fog"], "unknown effect \"fog\""),
         (&["--effects", "ao,map=1"], "map resolution"),
         (
@@ -364,8 +364,10 @@ fn effects_options_are_checked() {
     for (name, extra) in [
         ("effects_none", &[][..]),
         ("effects_both", &["--effects", "ao,shadows"][..]),
+        ("effects_aa", &["--effects", "aa"][..]),
     ] {
         binary::assert_succeeded(&render(two, name, extra));
     }
     assert_ne!(read("effects_none"), read("effects_both"));
+    assert_ne!(read("effects_none"), read("effects_aa"));
 }

@@ -43,25 +43,35 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
             with(&[("QUAD_PROXY", "1"), ("QUAD_BOUNDS_BOX", "1")]),
         );
         add(&["cone_box.vert", "cone_sdf.frag"], with(&[]));
-        // Ambient occlusion and shadows (render/effect_maps.rs), read by the sdf and analytic
-        // proxies, each subset of the two.
-        let effect_sets: [&[(&'static str, &'static str)]; 3] = [
-            &[("EFFECT_MAPS", "1"), ("EFFECT_AO", "1")],
-            &[("EFFECT_MAPS", "1"), ("EFFECT_SHADOWS", "1")],
-            &[
-                ("EFFECT_MAPS", "1"),
-                ("EFFECT_AO", "1"),
-                ("EFFECT_SHADOWS", "1"),
-            ],
-        ];
-        for effects in effect_sets {
+        // Ambient occlusion and shadows (render/effect_maps.rs) and antialiasing
+        // (render/antialias.rs) in the sdf and analytic proxies: every non-empty subset of the
+        // three; the antialiasing resolve for each subset of the first two.
+        for set in 1..8u32 {
+            let (ao, shadows, aa) = (set & 1 != 0, set & 2 != 0, set & 4 != 0);
+            let mut maps: Vec<(&'static str, &'static str)> = Vec::new();
+            if ao || shadows {
+                maps.push(("EFFECT_MAPS", "1"));
+            }
+            if ao {
+                maps.push(("EFFECT_AO", "1"));
+            }
+            if shadows {
+                maps.push(("EFFECT_SHADOWS", "1"));
+            }
+            let mut effects = maps.clone();
+            if aa {
+                effects.push(("EFFECT_AA", "1"));
+            }
             let files = ["ellipsoid_sdf.frag", "ellipsoid_analytic.frag"];
-            add(&["ellipsoid_box.vert"], with(effects));
-            add(&files, with(effects));
-            let mut quad = with(effects);
+            add(&["ellipsoid_box.vert"], with(&effects));
+            add(&files, with(&effects));
+            let mut quad = with(&effects);
             quad.push(("QUAD_PROXY", "1"));
             add(&["ellipsoid_quad.vert"], quad.clone());
             add(&files, quad);
+            if aa {
+                add(&["fullscreen.vert", "antialias_resolve.frag"], with(&maps));
+            }
         }
         // The compute splat (render/splat.rs): its march, the resolve pass, and the raster half
         // for the glyphs too large to splat, in quads.

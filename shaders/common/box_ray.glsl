@@ -8,8 +8,8 @@ layout(location = 2) flat in vec3 v_radii;
 layout(location = 3) flat in vec3 v_color;
 layout(location = 4) flat in vec3 v_forward_local; // view direction, glyph frame
 layout(location = 5) flat in uint v_inside;      // 1: box mirrored / quad cut by the near plane
-#ifdef EFFECT_MAPS
-layout(location = 11) flat in uint v_glyph;      // the record's index: its effect map
+#ifdef GLYPH_INDEX
+layout(location = 11) flat in uint v_glyph;      // the record's index: its effect map, its id
 #endif
 #ifdef EFFECT_SHADOWS
 layout(location = 12) flat in vec4 v_light_local; // the light, glyph frame (w: penumbra k)
@@ -142,8 +142,17 @@ vec3 apply_effects(vec3 c, uint glyph, vec3 u, vec3 n) {
     const bool shadows = false;
     vec4 light = vec4(0.0);
 #endif
-    float f = effect_factor(frame.effect_maps, frame.effect_map_n, glyph, u, n, light, ao,
+    float f = effect_factor(frame.effect_maps, effect_map_resolution(), glyph, u, n, light, ao,
                             shadows);
     return distinct_from_background(c * f);
+}
+#endif
+
+#ifdef EFFECT_AA
+// Antialiasing's record of this fragment (common/antialias.glsl): the nearest glyph per pixel,
+// whatever order the fragments come in (the depth test's own winner: same depth, same order).
+void aa_record(float depth) {
+    uvec2 p = uvec2(gl_FragCoord.xy);
+    atomicMax(frame.aa_vis.px[p.y * effect_target_width() + p.x], aa_word(depth, v_glyph));
 }
 #endif

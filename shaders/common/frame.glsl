@@ -9,21 +9,48 @@
 #ifdef EFFECT_MAPS
 #include "common/effects.glsl"
 #endif
+#ifdef EFFECT_AA
+#include "common/antialias.glsl"
+#endif
+#if defined(EFFECT_MAPS) || defined(EFFECT_AA)
+#define GLYPH_INDEX 1  // the glyph's record index reaches the fragment (v_glyph)
+#endif
 layout(push_constant) uniform Frame {
     mat4 view_proj;   // reversed-Z: depth = near / view depth (orthographic: see ortho_depth)
     vec4 eye_near;    // xyz eye, w near-plane distance
     vec3 forward;     // unit view direction
     float pixels_per_unit;  // pixels per world unit at distance 1 along it
-    vec4 background;  // rgb background colour
+    vec4 background;  // rgb background colour; with effects, w: effect_map_resolution() and
+                      // effect_target_width() as u32 bits
 #ifdef SPLAT_PARAMS
     Instances splat_instances;  // the compute visibility path's records
     RasterList splat_raster;    // and the glyphs it left to the raster half
 #endif
+#if defined(EFFECT_MAPS) || defined(EFFECT_AA)
+    // engine: render::effect_maps::EffectFrameConstants
 #ifdef EFFECT_MAPS
     EffectMaps effect_maps;     // every glyph's AO/shadow map (engine: render::effect_maps)
-    uint effect_map_n;          // their resolution
+#else
+    uint64_t no_effect_maps;
+#endif
+#ifdef EFFECT_AA
+    AaVisibility aa_vis;        // nearest glyph per pixel (engine: render::antialias)
+#else
+    uint64_t no_aa_vis;
+#endif
 #endif
 } frame;
+
+#if defined(EFFECT_MAPS) || defined(EFFECT_AA)
+// The effect maps' resolution N.
+uint effect_map_resolution() {
+    return floatBitsToUint(frame.background.w) & 0xFFu;
+}
+// The target's width in pixels (the visibility words' row length).
+uint effect_target_width() {
+    return floatBitsToUint(frame.background.w) >> 8u;
+}
+#endif
 
 // Whether a glyph's proxy box (half size `half_size` about the glyph, whose frame sees the eye
 // at `eye_local` and the view direction as `forward_local`) must be drawn inside out, its far

@@ -126,11 +126,12 @@ pub enum Action {
     ToggleProjection,
     ToggleAo,
     ToggleShadows,
+    ToggleAntialiasing,
     Screenshot,
     Quit,
 }
 
-/// The action of a key by name: `1`–`5`, `c`, `r`, `l`, `o`, `a`, `h`, `s` (any case),
+/// The action of a key by name: `1`–`5`, `c`, `r`, `l`, `o`, `a`, `h`, `e`, `s` (any case),
 /// `esc`/`escape`.
 pub fn action_for_name(name: &str) -> Option<Action> {
     Some(match name.to_ascii_lowercase().as_str() {
@@ -145,6 +146,7 @@ pub fn action_for_name(name: &str) -> Option<Action> {
         "o" => Action::ToggleProjection,
         "a" => Action::ToggleAo,
         "h" => Action::ToggleShadows,
+        "e" => Action::ToggleAntialiasing,
         "s" => Action::Screenshot,
         "esc" | "escape" => Action::Quit,
         _ => return None,
@@ -465,7 +467,7 @@ impl Viewer {
                 orbit.camera = orbit.camera.with_projection(projection);
                 eprintln!("projection: {}", projection.name());
             }
-            Action::ToggleAo | Action::ToggleShadows => {
+            Action::ToggleAo | Action::ToggleShadows | Action::ToggleAntialiasing => {
                 if !Renderer::has_effects(self.controls.method) {
                     eprintln!(
                         "effects: {} has none (they apply to sdf and analytic)",
@@ -476,7 +478,13 @@ impl Viewer {
                 let mut effects = run.renderer.effects();
                 match action {
                     Action::ToggleAo => effects.ao = !effects.ao,
-                    _ => effects.shadows = !effects.shadows,
+                    Action::ToggleShadows => effects.shadows = !effects.shadows,
+                    _ => {
+                        effects.aa = match effects.aa {
+                            Some(_) => None,
+                            None => Some(Effects::DEFAULT_AA_SAMPLES),
+                        }
+                    }
                 }
                 // The maps are rebuilt: frames in flight must be done with the old ones.
                 run.ctx.wait_idle()?;

@@ -139,6 +139,104 @@ pub fn normal(e: &Ellipsoid, p: DVec3) -> DVec3 {
 
 const TILE: u32 = 16;
 
+/// A scene's glyphs binned into screen tiles of one camera and image size: the candidates of
+/// every ray through a pixel (its bounding rectangle has a pixel of margin, so rays anywhere
+/// inside the pixel find them too).
+pub struct TiledScene<'a> {
+    ellipsoids: std::borrow::Cow<'a, [Ellipsoid]>,
+    cones: &'a [Cone],
+    bins: Vec<Vec<u32>>,
+    tiles_x: u32,
+}
+
+impl<'a> TiledScene<'a> {
+    /// Bins `scene`'s glyphs for `camera` at `size`, surfaces closer than `near` ignored.
+    pub fn new(scene: &'a Scene, camera: &Camera, size: (u32, u32), near: f64) -> Self {
+        let (w, h) = size;
+        let (tiles_x, tiles_y) = (w.div_ceil(TILE), h.div_ceil(TILE));
+        let mut bins: Vec<Vec<u32>> = vec![Vec::new(); (tiles_x * tiles_y) as usize];
+        let ellipsoids = scene.ellipsoid_vec();
+        let boxes = ellipsoids
+            .iter()
+            .map(|e| e.bounds())
+            .chain(scene.cones.iter().map(|c| c.bounds()));
+        for (g, bounds) in boxes.enumerate() {
+            let (x0, y0, x1, y1) = screen_rect(camera, bounds, size, near);
+            for ty in y0 / TILE..=(y1 / TILE).min(tiles_y - 1) {
+                for tx in x0 / TILE..=(x1 / TILE).min(tiles_x - 1) {
+                    bins[(ty * tiles_x + tx) as usize].push(g as u32);
+                }
+            }
+        }
+        TiledScene {
+            ellipsoids,
+            cones: &scene.cones,
+            bins,
+            tiles_x,
+        }
+    }
+
+    /// The nearest surface along origin + t·dir (unit dir), t > t_min, of the glyphs binned
+    /// where pixel (i, j) is: (t, glyph index (ellipsoids first, then cones), unit normal,
+    /// largest radius).
+    pub fn nearest(
+        &self,
+        pixel: (u32, u32),
+        origin: DVec3,
+        dir: DVec3,
+        t_min: f64,
+    ) -> Option<(f64, u32, DVec3, f64)> {
+        let tile = (pixel.1 / TILE) * self.tiles_x + pixel.0 / TILE;
+        let mut best: Option<(f64, u32, DVec3, f64)> = None;
+        let n_ell = self.ellipsoids.len();
+        for &g in &self.bins[tile as usize] {
+            let hit = if (g as usize) < n_ell {
+                let e = &self.ellipsoids[g as usize];
+                intersect(e, origin, dir, t_min)
+                    .map(|t| (t, normal(e, origin + t * dir), e.radii.max_element()))
+            } else {
+                let c = &self.cones[g as usize - n_ell];
+                intersect_cone(c, origin, dir, t_min).map(|(t, n)| (t, n, c.half_size))
+            };
+            if let Some((t, n, size)) = hit {
+                if best.is_none_or(|b| t < b.0) {
+                    best = Some((t, g, n, size));
+                }
+            }
+        }
+        best
+    }
+
+    /// The ellipsoids in scene order (glyph indices below their count).
+    pub fn ellipsoids(&self) -> &[Ellipsoid] {
+        &self.ellipsoids
+    }
+
+    /// The cones (glyph index minus the ellipsoid count).
+    pub fn cones(&self) -> &[Cone] {
+        self.cones
+    }
+}
+
+/// Runs `f(row, that row's outputs)` for every row of an image `w` wide and `h` high, on up
+/// to 8 threads.
+pub fn rows_in_parallel<T: Send>(w: u32, h: u32, out: &mut [T], f: impl Fn(u32, &mut [T]) + Sync) {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(8);
+    let chunk = (h as usize).div_ceil(threads).max(1);
+    std::thread::scope(|s| {
+        for (k, pixels) in out.chunks_mut(chunk * w as usize).enumerate() {
+            let f = &f;
+            s.spawn(move || {
+                for (jj, row) in pixels.chunks_mut(w as usize).enumerate() {
+                    f((k * chunk + jj) as u32, row);
+                }
+            });
+        }
+    });
+}
+
 /// The exact hit per pixel (row-major, row 0 at the top) for `camera` at `size` (either
 /// projection: each pixel's ray from [`Camera::pixel_ray`]), ignoring surfaces closer than
 /// `near` along the view direction (as the device's near plane does).
@@ -149,68 +247,21 @@ pub fn exact_image(
     near: f64,
 ) -> Vec<Option<ExactHit>> {
     let (w, h) = size;
-    let (tiles_x, tiles_y) = (w.div_ceil(TILE), h.div_ceil(TILE));
-    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); (tiles_x * tiles_y) as usize];
-    let ellipsoids = scene.ellipsoid_vec();
-    let ellipsoids: &[crate::scene::Ellipsoid] = &ellipsoids;
-    let boxes = ellipsoids
-        .iter()
-        .map(|e| e.bounds())
-        .chain(scene.cones.iter().map(|c| c.bounds()));
-    for (g, bounds) in boxes.enumerate() {
-        let (x0, y0, x1, y1) = screen_rect(camera, bounds, size, near);
-        for ty in y0 / TILE..=(y1 / TILE).min(tiles_y - 1) {
-            for tx in x0 / TILE..=(x1 / TILE).min(tiles_x - 1) {
-                bins[(ty * tiles_x + tx) as usize].push(g as u32);
-            }
-        }
-    }
+    let tiled = TiledScene::new(scene, camera, size, near);
     let (f, _, _) = camera.basis();
-    let rows: Vec<u32> = (0..h).collect();
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(8);
-    let chunk = (h as usize).div_ceil(threads).max(1);
     let mut out = vec![None; (w * h) as usize];
-    std::thread::scope(|s| {
-        for (rows, pixels) in rows.chunks(chunk).zip(out.chunks_mut(chunk * w as usize)) {
-            let bins = &bins;
-            s.spawn(move || {
-                for (jj, &j) in rows.iter().enumerate() {
-                    for i in 0..w {
-                        let tile = (j / TILE) * tiles_x + i / TILE;
-                        let (origin, dir) = camera.pixel_ray(i as f64, j as f64, w, h);
-                        let cos = dir.dot(f);
-                        let t_min = near / cos;
-                        let mut best: Option<(f64, u32, DVec3, f64)> = None;
-                        let n_ell = ellipsoids.len();
-                        for &g in &bins[tile as usize] {
-                            let hit = if (g as usize) < n_ell {
-                                let e = &ellipsoids[g as usize];
-                                intersect(e, origin, dir, t_min).map(|t| {
-                                    (t, normal(e, origin + t * dir), e.radii.max_element())
-                                })
-                            } else {
-                                let c = &scene.cones[g as usize - n_ell];
-                                intersect_cone(c, origin, dir, t_min)
-                                    .map(|(t, n)| (t, n, c.half_size))
-                            };
-                            if let Some((t, n, size)) = hit {
-                                if best.is_none_or(|b| t < b.0) {
-                                    best = Some((t, g, n, size));
-                                }
-                            }
-                        }
-                        pixels[jj * w as usize + i as usize] =
-                            best.map(|(t, g, n, size)| ExactHit {
-                                glyph: g,
-                                view_depth: t * cos,
-                                normal: if n.dot(dir) > 0.0 { -n } else { n },
-                                size,
-                            });
-                    }
-                }
-            });
+    rows_in_parallel(w, h, &mut out, |j, row| {
+        for (i, px) in row.iter_mut().enumerate() {
+            let (origin, dir) = camera.pixel_ray(i as f64, j as f64, w, h);
+            let cos = dir.dot(f);
+            *px = tiled
+                .nearest((i as u32, j), origin, dir, near / cos)
+                .map(|(t, g, n, size)| ExactHit {
+                    glyph: g,
+                    view_depth: t * cos,
+                    normal: if n.dot(dir) > 0.0 { -n } else { n },
+                    size,
+                });
         }
     });
     out

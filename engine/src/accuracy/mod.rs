@@ -2,6 +2,7 @@
 //! compared with the exact image (coverage, depth, normals), with its marching steps and its
 //! GPU frame time.
 
+pub mod antialiasing;
 pub mod effects;
 pub mod exact;
 #[cfg(feature = "reports")]
@@ -114,13 +115,21 @@ pub struct AccuracyRow {
 /// One effect of one `accuracy` row (README, "Effects").
 #[derive(Debug, Clone, Serialize)]
 pub struct EffectRow {
-    /// `ao` or `shadows`.
+    /// `ao`, `shadows` or `aa`.
     pub effect: String,
-    /// The map resolution N.
+    /// The map resolution N (ao, shadows; absent for aa).
+    #[serde(skip_serializing_if = "is_zero")]
     pub map: u32,
+    /// aa: shaded samples per silhouette pixel.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub samples: Option<u32>,
     /// Per pixel, the largest channel difference from the exact reference, in 1/255 of the
-    /// linear output (effects::effect_error).
+    /// linear output (ao, shadows: effects::effect_error over the glyph pixels; aa:
+    /// antialiasing::silhouette_error over the silhouette pixels).
     pub err_255: MeanP99,
+    /// aa: the same error of the image without antialiasing, over the same pixels.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub err_without_255: Option<MeanP99>,
     /// Pixels compared.
     pub pixels: usize,
     /// Median GPU frame time with the effect, ms (the row's `gpu_ms_p50` is without it).
@@ -130,6 +139,10 @@ pub struct EffectRow {
     pub maps_ms: f64,
     /// Bytes of the maps on the device.
     pub maps_bytes: u64,
+}
+
+fn is_zero(x: &u32) -> bool {
+    *x == 0
 }
 
 /// The device ids, machine, build and date of an `accuracy.json` row (as `summary.json` has
@@ -403,7 +416,7 @@ pub fn run(
     // hits: the reference's own when it is the CPU's, else cast once here.
     let mut effect_refs = Vec::new();
     let drawn = renderer.drawn_camera(&camera);
-    let exact_hits = match (config.effects.any(), reference.truth) {
+    let exact_hits = match (config.effects.maps(), reference.truth) {
         (false, _) => None,
         (true, Truth::Cpu) => Some(std::borrow::Cow::Borrowed(&reference.hits)),
         (true, _) => Some(std::borrow::Cow::Owned(exact::exact_image(
@@ -421,6 +434,7 @@ pub fn run(
                 ao: true,
                 shadows: false,
                 map,
+                aa: None,
             },
         ),
         (
@@ -429,6 +443,7 @@ pub fn run(
                 ao: false,
                 shadows: true,
                 map,
+                aa: None,
             },
         ),
     ];
@@ -446,6 +461,23 @@ pub fn run(
         let factors = effects::factors_at(scene, &drawn, config.size, hits, effect);
         effect_refs.push((effect, factors));
     }
+    let aa_reference = match config.effects.aa {
+        None => None,
+        Some(_) => {
+            let side = antialiasing::REFERENCE_SIDE;
+            progress(&format!(
+                "antialiasing reference: {} exact rays per pixel at {w}×{h}…",
+                side * side
+            ));
+            Some(antialiasing::reference_image(
+                scene,
+                &drawn,
+                config.size,
+                renderer.near_plane(&camera),
+                side,
+            ))
+        }
+    };
     let mut rows = Vec::new();
     for (name, method) in &config.methods {
         let method = *method;
@@ -466,11 +498,37 @@ pub fn run(
                 row.effects.push(EffectRow {
                     effect: if effect.ao { "ao" } else { "shadows" }.into(),
                     map: effect.map_resolution(),
+                    samples: None,
                     err_255,
+                    err_without_255: None,
                     pixels,
                     gpu_ms_p50,
                     maps_ms: maps.map_or(0.0, |m| m.build_ms),
                     maps_bytes: maps.map_or(0, |m| m.bytes()),
+                });
+                renderer.set_effects(scene, Effects::NONE)?;
+            }
+            if let (Some(samples), Some(reference)) = (config.effects.aa, &aa_reference) {
+                let aa = Effects {
+                    aa: Some(samples),
+                    ..Effects::NONE
+                };
+                renderer.set_effects(scene, aa)?;
+                let with = renderer.render(method, &camera)?;
+                let (err_255, pixels) = antialiasing::silhouette_error(&with, reference);
+                let (without, _) = antialiasing::silhouette_error(&img, reference);
+                let gpu_ms_p50 =
+                    time_method(ctx, &mut renderer, method, &camera, config.timing_frames)?;
+                row.effects.push(EffectRow {
+                    effect: "aa".into(),
+                    map: 0,
+                    samples: Some(samples),
+                    err_255,
+                    err_without_255: Some(without),
+                    pixels,
+                    gpu_ms_p50,
+                    maps_ms: 0.0,
+                    maps_bytes: 0,
                 });
                 renderer.set_effects(scene, Effects::NONE)?;
             }

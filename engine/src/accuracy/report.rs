@@ -21,7 +21,7 @@ pub fn write_all(dir: &Path, rows: &[AccuracyRow]) -> Result<()> {
     write_pareto(&dir.join("pareto.svg"), rows)
 }
 
-const COLUMNS: [&str; 23] = [
+const COLUMNS: [&str; 29] = [
     "method",
     "setting",
     "iou",
@@ -46,6 +46,13 @@ const COLUMNS: [&str; 23] = [
     "shadows_err_mean_255",
     "shadows_err_p99_255",
     "shadows_gpu_ms_p50",
+    // Appended with antialiasing (README, "Effects").
+    "aa_samples",
+    "aa_err_mean_255",
+    "aa_err_p99_255",
+    "aa_without_mean_255",
+    "aa_without_p99_255",
+    "aa_gpu_ms_p50",
 ];
 
 /// A Markdown table of the rows, for the terminal and the README.
@@ -74,18 +81,22 @@ pub fn markdown_table(rows: &[AccuracyRow]) -> String {
     }
     if rows.iter().any(|r| !r.effects.is_empty()) {
         s.push_str(
-            "\n| method | effect | map N | error mean / p99 (1/255) | px | GPU ms p50 without / with | maps ms | maps bytes |\n|---|---|---:|---:|---:|---:|---:|---:|\n",
+            "\n| method | effect | map N / samples | error mean / p99 (1/255) | without it | px | GPU ms p50 without / with | maps ms | maps bytes |\n|---|---|---:|---:|---:|---:|---:|---:|---:|\n",
         );
         let ms = |g: Option<f64>| g.map_or("–".to_string(), |g| format!("{g:.2}"));
         for r in rows {
             for e in &r.effects {
+                let without = e.err_without_255.map_or("–".to_string(), |w| {
+                    format!("{:.2} / {:.2}", w.mean, w.p99)
+                });
                 s.push_str(&format!(
-                    "| {} | {} | {} | {:.2} / {:.2} | {} | {} / {} | {:.0} | {} |\n",
+                    "| {} | {} | {} | {:.2} / {:.2} | {} | {} | {} / {} | {:.0} | {} |\n",
                     r.method,
                     e.effect,
-                    e.map,
+                    e.samples.unwrap_or(e.map),
                     e.err_255.mean,
                     e.err_255.p99,
+                    without,
                     e.pixels,
                     ms(r.gpu_ms_p50),
                     ms(e.gpu_ms_p50),
@@ -133,6 +144,20 @@ fn fill_csv(path: &Path, out: &mut dyn std::io::Write, rows: &[AccuracyRow]) -> 
             effect_cell(r, "shadows", |e| format!("{:.3}", e.err_255.mean)),
             effect_cell(r, "shadows", |e| format!("{:.3}", e.err_255.p99)),
             effect_cell(r, "shadows", |e| {
+                e.gpu_ms_p50.map(|g| format!("{g:.3}")).unwrap_or_default()
+            }),
+            effect_cell(r, "aa", |e| e.samples.unwrap_or(0).to_string()),
+            effect_cell(r, "aa", |e| format!("{:.3}", e.err_255.mean)),
+            effect_cell(r, "aa", |e| format!("{:.3}", e.err_255.p99)),
+            effect_cell(r, "aa", |e| {
+                e.err_without_255
+                    .map_or(String::new(), |w| format!("{:.3}", w.mean))
+            }),
+            effect_cell(r, "aa", |e| {
+                e.err_without_255
+                    .map_or(String::new(), |w| format!("{:.3}", w.p99))
+            }),
+            effect_cell(r, "aa", |e| {
                 e.gpu_ms_p50.map(|g| format!("{g:.3}")).unwrap_or_default()
             }),
         ])
@@ -337,10 +362,12 @@ mod tests {
         r.effects.push(crate::accuracy::EffectRow {
             effect: "shadows".into(),
             map: 12,
+            samples: None,
             err_255: MeanP99 {
                 mean: 0.5,
                 p99: 4.0,
             },
+            err_without_255: None,
             pixels: 10,
             gpu_ms_p50: Some(2.5),
             maps_ms: 1.0,
@@ -365,7 +392,7 @@ mod tests {
         assert_eq!(lines[2][col("shadows_err_mean_255")], "");
         let table = markdown_table(&[r]);
         assert!(
-            table.contains("| sdf | shadows | 12 | 0.50 / 4.00 | 10 | 2.00 / 2.50 |"),
+            table.contains("| sdf | shadows | 12 | 0.50 / 4.00 | – | 10 | 2.00 / 2.50 |"),
             "{table}"
         );
     }

@@ -805,6 +805,10 @@ fn summarize_cell(cell: &Cell, size: (u32, u32)) -> CellResult {
             .iter()
             .map(|&n| n as usize * 12 + (2 * n as usize - 4) * 3 * 4)
             .sum(),
+    } + match cell.effects.aa {
+        // Antialiasing's visibility words.
+        Some(_) => 8 * pixels,
+        None => 0,
     };
     CellResult {
         method: cell.label(),
@@ -822,9 +826,10 @@ fn summarize_cell(cell: &Cell, size: (u32, u32)) -> CellResult {
         fragments_per_frame: mean_of(s.iter().map(|f| f.fragments)),
         vertices_per_frame: mean_of(s.iter().map(|f| f.vertices)),
         clipping_primitives_per_frame: mean_of(s.iter().map(|f| f.clipping_primitives)),
-        // With effects, each glyph's map besides its record.
+        // With ambient occlusion or shadows, each glyph's map besides its record
+        // (antialiasing's 8 bytes per pixel are not per glyph).
         bytes_per_glyph: ELLIPSOID_INSTANCE_BYTES
-            + match cell.effects.any() {
+            + match cell.effects.maps() {
                 true => {
                     4 * crate::render::effect_maps::map_words(cell.effects.map_resolution())
                         as usize

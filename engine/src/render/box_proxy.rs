@@ -162,7 +162,7 @@ impl ProxyPass {
                 defines.push(("QUAD_BOUNDS_BOX", "1"));
             }
         }
-        if effects.any() {
+        if effects.maps() {
             defines.push(("EFFECT_MAPS", "1"));
         }
         if effects.ao {
@@ -170,6 +170,9 @@ impl ProxyPass {
         }
         if effects.shadows {
             defines.push(("EFFECT_SHADOWS", "1"));
+        }
+        if effects.aa.is_some() {
+            defines.push(("EFFECT_AA", "1"));
         }
         let push_constant_size = match effects.any() {
             true => std::mem::size_of::<EffectFrameConstants>(),
@@ -205,6 +208,7 @@ impl ProxyPass {
                 push_constant_size,
                 specialization: &spec,
                 orthographic: projection == Projection::Orthographic,
+                overlay: false,
             },
         )?;
         let box_indices = box_indices();

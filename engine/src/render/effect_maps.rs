@@ -38,19 +38,40 @@ struct MapsPush {
     counts: [u32; 4],
 }
 
-/// The push constants of a glyph pipeline built with effects: the frame's, then the maps
-/// (frame.glsl with EFFECT_MAPS).
+/// The push constants of a glyph pipeline built with effects (frame.glsl with EFFECT_MAPS or
+/// EFFECT_AA), 128 bytes: the frame's, whose unused background alpha carries the maps'
+/// resolution (low 8 bits) and the target's width (above), then the maps' and the
+/// antialiasing visibility words' addresses (0 where the effect is off).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct EffectFrameConstants {
-    /// What every glyph pipeline gets.
+    /// What every glyph pipeline gets (background[3]: the bits above).
     pub frame: FrameConstants,
     /// Device address of the maps.
     pub maps: u64,
-    /// Their resolution N.
-    pub resolution: u32,
-    /// Padding to 128 bytes.
-    pub pad: u32,
+    /// Device address of the visibility words (render::antialias).
+    pub aa_visibility: u64,
+}
+
+impl EffectFrameConstants {
+    /// `frame` for a target `width` pixels wide, with `maps` and the antialiasing words at
+    /// `aa_visibility` (each optional).
+    pub fn new(
+        frame: &FrameConstants,
+        maps: Option<&EffectMaps>,
+        aa_visibility: Option<u64>,
+        width: u32,
+    ) -> Self {
+        let mut frame = *frame;
+        let resolution = maps.map_or(0, |m| m.resolution);
+        debug_assert!(resolution <= 0xFF && width < 1 << 24);
+        frame.background[3] = f32::from_bits(resolution | width << 8);
+        EffectFrameConstants {
+            frame,
+            maps: maps.map_or(0, |m| m.address()),
+            aa_visibility: aa_visibility.unwrap_or(0),
+        }
+    }
 }
 
 /// Words before the first glyph's map: the light and k (effects.glsl: EFFECT_MAPS_HEADER).
@@ -135,6 +156,7 @@ impl EffectMaps {
             ao: true,
             shadows: true,
             map: Some(n),
+            aa: None,
         };
         let words = map_words(n) as u64;
         let count = glyphs.count as u64;
@@ -251,16 +273,6 @@ impl EffectMaps {
     /// The maps' device address (shaders: EffectMaps).
     pub fn address(&self) -> u64 {
         self.maps.device_address()
-    }
-
-    /// `frame` with these maps, for a pipeline built with effects.
-    pub fn frame_constants(&self, frame: &FrameConstants) -> EffectFrameConstants {
-        EffectFrameConstants {
-            frame: *frame,
-            maps: self.address(),
-            resolution: self.resolution,
-            pad: 0,
-        }
     }
 
     /// Bytes the maps take on the device.

@@ -55,6 +55,7 @@ impl LabelPass {
                 push_constant_size: std::mem::size_of::<LabelPush>() as u32,
                 specialization: &[],
                 orthographic: false,
+                overlay: false,
             },
         )?;
         Ok(LabelPass { pipeline })

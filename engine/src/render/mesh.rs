@@ -81,6 +81,7 @@ impl MeshPass {
                 push_constant_size: std::mem::size_of::<FrameConstants>() as u32,
                 specialization: &[],
                 orthographic: projection == Projection::Orthographic,
+                overlay: false,
             },
         )?;
         let vertices = upload_device_local(

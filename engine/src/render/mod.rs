@@ -1,6 +1,7 @@
 //! From a scene to pixels: the glyph buffers, one pass per method (built only when asked for),
 //! and the offscreen target they draw into.
 
+pub mod antialias;
 pub mod box_proxy;
 pub mod culling;
 pub mod effect_maps;
@@ -34,9 +35,10 @@ use crate::scene::effects::{EffectParams, Effects};
 use crate::scene::{Camera, EllipsoidInstance, FrameConstants, Scene};
 use crate::vk::command::{submit_once, Encoder, RenderPass};
 use crate::vk::{Context, Image};
+use antialias::AntialiasPass;
 use box_proxy::{ProxyPass, ProxyShader};
 use culling::{visible_ranges, Brick, BrickSorter, Frustum};
-use effect_maps::EffectMaps;
+use effect_maps::{EffectFrameConstants, EffectMaps};
 use instances::InstanceBuffer;
 use label_overlay::LabelPass;
 use mesh::MeshPass;
@@ -110,6 +112,8 @@ pub struct Renderer {
     effect_maps: Vec<EffectMaps>,
     /// The scene's effect parameters, read once (its glyphs and light do not change).
     effect_params: Option<EffectParams>,
+    /// Antialiasing's visibility words and resolve, built when `aa` is first drawn.
+    antialias: Option<AntialiasPass>,
 }
 
 impl Renderer {
@@ -187,6 +191,7 @@ impl Renderer {
             effects: Effects::NONE,
             effect_maps: Vec::new(),
             effect_params: None,
+            antialias: None,
         })
     }
 
@@ -282,10 +287,17 @@ impl Renderer {
     /// builds nothing. They apply to the `sdf` and `analytic` methods, with frustum culling
     /// or none; cones are drawn without them.
     pub fn set_effects(&mut self, scene: &Scene, effects: Effects) -> Result<()> {
-        if effects.any() {
-            if self.culling == Culling::Occlusion {
-                return Err(effects_with_occlusion());
-            }
+        if effects.aa.is_some() && self.underlay.is_some() {
+            return Err(crate::error::Error::Usage(
+                "--effects aa: scenes with slice underlays are not antialiased yet (the \
+                 resolve blends silhouettes with the background colour)"
+                    .into(),
+            ));
+        }
+        if effects.any() && self.culling == Culling::Occlusion {
+            return Err(effects_with_occlusion());
+        }
+        if effects.maps() {
             let params = *self
                 .effect_params
                 .get_or_insert_with(|| scene.effect_params());
@@ -320,7 +332,7 @@ impl Renderer {
         self.effect_maps
             .iter()
             .find(|m| m.resolution == resolution)
-            .filter(|_| self.effects.any())
+            .filter(|_| self.effects.maps())
     }
 
     /// Every ellipsoid's bounding sphere (centre, largest radius) in instance order: the
@@ -381,6 +393,7 @@ impl Renderer {
             self.poly.clear();
             self.splats.clear();
             self.occlusion = None;
+            self.antialias = None;
         }
     }
 
@@ -427,6 +440,9 @@ impl Renderer {
             if let Some(o) = &mut self.occlusion {
                 o.resize(&self.ctx, size)?;
             }
+            if let Some(a) = &mut self.antialias {
+                a.resize(&self.ctx, size)?;
+            }
         }
         Ok(())
     }
@@ -453,6 +469,19 @@ impl Renderer {
             )));
         }
         let effects = self.effects_for(method);
+        if effects.aa.is_some() {
+            if self.antialias.is_none() {
+                self.antialias = Some(AntialiasPass::new(
+                    &self.ctx,
+                    self.size(),
+                    self.target.attachments,
+                    self.projection,
+                )?);
+            }
+            if let Some(a) = &mut self.antialias {
+                a.prepare(&self.ctx, effects)?;
+            }
+        }
         if self.occlusion_culls(method) && self.occlusion.is_none() {
             let size = self.size();
             self.occlusion = Some(OcclusionCuller::new(
@@ -463,18 +492,16 @@ impl Renderer {
             )?);
         }
         if let Some((shader, proxy)) = proxy_shader(method) {
-            if !self
-                .proxies
-                .iter()
-                .any(|p| p.shader == shader && p.proxy == proxy && p.effects == effects)
-            {
+            if !self.proxies.iter().any(|p| {
+                p.shader == shader && p.proxy == proxy && p.effects == effects.shader_variant()
+            }) {
                 self.proxies.push(ProxyPass::new(
                     &self.ctx,
                     shader,
                     proxy,
                     self.target.attachments,
                     self.projection,
-                    effects,
+                    effects.shader_variant(),
                 )?);
             }
         }
@@ -562,8 +589,30 @@ impl Renderer {
             .occlusion
             .as_ref()
             .filter(|_| self.occlusion_culls(method));
+        let antialias = self
+            .antialias
+            .as_ref()
+            .filter(|_| self.effects_for(method).aa.is_some());
         let mut pass = if let (Some(occ), Some(glyphs)) = (occlusion, &self.ellipsoids) {
             self.record_occlusion_culled(&mut enc, method, &frame, glyphs, occ)
+        } else if let (Some(aa), Some(glyphs)) = (antialias, &self.ellipsoids) {
+            // The resolve reads what every glyph fragment recorded: a rendering of its own.
+            aa.record_clear(&mut enc);
+            let mut pass = self.begin_pass(&mut enc, &frame);
+            self.record_ellipsoids(&mut pass, method, camera, &frame, splat);
+            drop(pass);
+            aa.record_barrier(&mut enc);
+            let mut pass = self.target.resume(&mut enc);
+            let effects = self.effects_for(method);
+            aa.draw(
+                &mut pass,
+                camera,
+                &frame,
+                glyphs,
+                effects,
+                self.effect_maps(),
+            );
+            pass
         } else {
             let mut pass = self.begin_pass(&mut enc, &frame);
             self.record_ellipsoids(&mut pass, method, camera, &frame, splat);
@@ -614,15 +663,20 @@ impl Renderer {
             };
             if let Some((shader, proxy)) = proxy_shader(method) {
                 let effects = self.effects_for(method);
-                let maps = self.effect_maps().filter(|_| effects.any());
-                if let Some(p) = self
-                    .proxies
-                    .iter()
-                    .find(|p| p.shader == shader && p.proxy == proxy && p.effects == effects)
-                {
-                    match maps {
-                        Some(m) => p.draw(pass, &m.frame_constants(&frame), glyphs, &ranges),
-                        None => p.draw(pass, &frame, glyphs, &ranges),
+                if let Some(p) = self.proxies.iter().find(|p| {
+                    p.shader == shader && p.proxy == proxy && p.effects == effects.shader_variant()
+                }) {
+                    if effects.any() {
+                        let maps = self.effect_maps().filter(|_| effects.maps());
+                        let aa = self
+                            .antialias
+                            .as_ref()
+                            .filter(|_| effects.aa.is_some())
+                            .map(|a| a.visibility_address());
+                        let push = EffectFrameConstants::new(&frame, maps, aa, w);
+                        p.draw(pass, &push, glyphs, &ranges);
+                    } else {
+                        p.draw(pass, &frame, glyphs, &ranges);
                     }
                 }
             } else if let Method::Poly(n) = method {

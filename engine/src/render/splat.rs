@@ -206,6 +206,7 @@ impl SplatPass {
                 push_constant_size: resolve_push,
                 specialization: &[],
                 orthographic,
+                overlay: false,
             },
         )?;
         defines.push(("SPLAT_PARAMS", "1"));
@@ -241,6 +242,7 @@ impl SplatPass {
                 push_constant_size: push,
                 specialization: &spec,
                 orthographic,
+                overlay: false,
             },
         )?;
         let quad_indices = upload_device_local(

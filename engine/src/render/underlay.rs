@@ -70,6 +70,7 @@ impl UnderlayPass {
                 push_constant_size: std::mem::size_of::<UnderlayPush>() as u32,
                 specialization: &[],
                 orthographic: false,
+                overlay: false,
             },
         )?;
         let layers = images

@@ -38,6 +38,9 @@ pub struct Effects {
     /// Resolution of each glyph's precomputed effect map: (n + 1)² samples over its surface.
     /// `None`: [`Effects::DEFAULT_MAP`].
     pub map: Option<u32>,
+    /// Antialiasing: silhouette pixels cast again exactly with this many shaded samples each
+    /// (render::antialias); `None`: off.
+    pub aa: Option<u32>,
 }
 
 impl Effects {
@@ -46,17 +49,44 @@ impl Effects {
     pub const DEFAULT_MAP: u32 = 12;
     /// Largest map resolution accepted.
     pub const MAX_MAP: u32 = 64;
+    /// Default shaded samples per silhouette pixel with `aa` (README, "Effects": the error
+    /// against the 64-sample reference at 4, 8 and 16).
+    pub const DEFAULT_AA_SAMPLES: u32 = 8;
+    /// Most samples per silhouette pixel accepted (`aa=N`).
+    pub const MAX_AA_SAMPLES: u32 = 64;
 
     /// No effect.
     pub const NONE: Effects = Effects {
         ao: false,
         shadows: false,
         map: None,
+        aa: None,
     };
 
     /// Whether any effect is on.
     pub fn any(&self) -> bool {
+        self.maps() || self.aa.is_some()
+    }
+
+    /// Whether an effect that reads the per-glyph maps (ambient occlusion, shadows) is on.
+    pub fn maps(&self) -> bool {
         self.ao || self.shadows
+    }
+
+    /// What a glyph pipeline is specialised for: which effects, not their map resolution or
+    /// samples per pixel (push constants), so switching those rebuilds no pipeline.
+    pub fn shader_variant(self) -> Effects {
+        Effects {
+            ao: self.ao,
+            shadows: self.shadows,
+            map: None,
+            aa: self.aa.map(|_| Self::DEFAULT_AA_SAMPLES),
+        }
+    }
+
+    /// These effects without antialiasing (what the maps and the glyph shaders' shading need).
+    pub fn without_aa(self) -> Effects {
+        Effects { aa: None, ..self }
     }
 
     /// The map resolution used.
@@ -64,7 +94,7 @@ impl Effects {
         self.map.unwrap_or(Self::DEFAULT_MAP)
     }
 
-    /// Parses a comma-separated list: `ao`, `shadows`, `map=N`, or `none`.
+    /// Parses a comma-separated list: `aa`, `aa=N`, `ao`, `shadows`, `map=N`, or `none`.
     pub fn parse(list: &str) -> Result<Effects> {
         let mut e = Effects::NONE;
         for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
@@ -72,13 +102,17 @@ impl Effects {
                 "none" => {}
                 "ao" => e.ao = true,
                 "shadows" => e.shadows = true,
-                "aa" => {
-                    return Err(Error::Usage(
-                        "--effects aa: antialiasing is not implemented yet (available: ao, \
-                         shadows, map=N)"
-                            .into(),
-                    ))
-                }
+                "aa" => e.aa = Some(Self::DEFAULT_AA_SAMPLES),
+                _ if item.starts_with("aa=") => match item[3..].parse::<u32>() {
+                    Ok(n) if (2..=Self::MAX_AA_SAMPLES).contains(&n) => e.aa = Some(n),
+                    _ => {
+                        return Err(Error::Usage(format!(
+                            "--effects {item}: the samples per silhouette pixel must be an \
+                             integer in 2..={}",
+                            Self::MAX_AA_SAMPLES
+                        )))
+                    }
+                },
                 _ => match item.strip_prefix("map=") {
                     Some(v) => match v.parse::<u32>() {
                         Ok(n) if (2..=Self::MAX_MAP).contains(&n) => e.map = Some(n),
@@ -92,14 +126,14 @@ impl Effects {
                     },
                     None => {
                         return Err(Error::Usage(format!(
-                            "--effects: unknown effect {item:?} (available: ao, shadows, map=N, \
-                             none)"
+                            "--effects: unknown effect {item:?} (available: aa, aa=N, ao, \
+                             shadows, map=N, none)"
                         )))
                     }
                 },
             }
         }
-        if e.map.is_some() && !e.any() {
+        if e.map.is_some() && !e.maps() {
             return Err(Error::Usage(
                 "--effects map=N needs an effect (ao or shadows)".into(),
             ));
@@ -111,6 +145,11 @@ impl Effects {
 impl fmt::Display for Effects {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let mut parts = Vec::new();
+        match self.aa {
+            Some(Self::DEFAULT_AA_SAMPLES) => parts.push("aa".to_string()),
+            Some(n) => parts.push(format!("aa={n}")),
+            None => {}
+        }
         if self.ao {
             parts.push("ao".to_string());
         }
@@ -213,7 +252,20 @@ mod tests {
         assert_eq!(e.to_string(), "ao,shadows");
         assert_eq!(Effects::parse("none").unwrap(), Effects::NONE);
         assert_eq!(Effects::parse("shadows,map=4").unwrap().map_resolution(), 4);
-        for bad in ["aa", "ao,fog", "ao,map=1", "ao,map=x", "map=8"] {
+        let aa = Effects::parse("aa").unwrap();
+        assert_eq!(aa.aa, Some(Effects::DEFAULT_AA_SAMPLES));
+        assert!(aa.any() && !aa.maps());
+        assert_eq!(aa.to_string(), "aa");
+        let e = Effects::parse("ao,aa=16").unwrap();
+        assert_eq!(
+            (e.aa, e.ao, e.to_string().as_str()),
+            (Some(16), true, "aa=16,ao")
+        );
+        assert_eq!(Effects::parse(&e.to_string()).unwrap(), e);
+        assert_eq!(e.without_aa(), Effects::parse("ao").unwrap());
+        for bad in [
+            "aa=1", "aa=65", "aa=x", "ao,fog", "ao,map=1", "ao,map=x", "map=8", "aa,map=8",
+        ] {
             let m = Effects::parse(bad).unwrap_err().to_string();
             assert!(m.contains("--effects"), "{bad}: {m}");
         }

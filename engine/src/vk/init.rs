@@ -73,6 +73,10 @@ pub struct DeviceInfo {
     /// storage buffers: what the compute visibility path (`splat`) needs. Optional.
     #[serde(skip)]
     pub compute_visibility: bool,
+    /// Buffer device addresses, 64-bit integers and 64-bit storage-buffer atomics in fragment
+    /// shaders (`fragmentStoresAndAtomics`): what antialiasing (`--effects aa`) needs. Optional.
+    #[serde(skip)]
+    pub antialiasing: bool,
     /// Buffer device addresses and `drawIndirectFirstInstance`: what GPU occlusion culling
     /// (`--cull occlusion`) needs. Optional.
     #[serde(skip)]
@@ -420,6 +424,7 @@ impl Context {
         let features2 = f2.features;
         let stats = features2.pipeline_statistics_query == vk::TRUE;
         let first_instance = features2.draw_indirect_first_instance == vk::TRUE;
+        let fragment_atomics = features2.fragment_stores_and_atomics == vk::TRUE;
         let visibility = features2.shader_int64 == vk::TRUE
             && features2.shader_float64 == vk::TRUE
             && f12.buffer_device_address == vk::TRUE
@@ -459,7 +464,8 @@ impl Context {
             .pipeline_statistics_query(stats)
             .shader_int64(visibility)
             .shader_float64(visibility)
-            .draw_indirect_first_instance(first_instance);
+            .draw_indirect_first_instance(first_instance)
+            .fragment_stores_and_atomics(visibility && fragment_atomics);
         let mut e12 = vk::PhysicalDeviceVulkan12Features::default()
             .host_query_reset(true)
             .buffer_device_address(visibility)
@@ -503,6 +509,7 @@ impl Context {
         chosen.info.buffer_device_address = visibility;
         chosen.info.compute_visibility = visibility && chosen.info.subgroup_shuffle;
         chosen.info.occlusion_culling = visibility && first_instance;
+        chosen.info.antialiasing = visibility && fragment_atomics;
         Ok((chosen, device, family))
     }
 
@@ -775,6 +782,7 @@ fn describe(
             timestamp_valid_bits: chosen.map(|(_, f)| f.timestamp_valid_bits).unwrap_or(0),
             pipeline_statistics: false,
             compute_visibility: false,
+            antialiasing: false,
             occlusion_culling: false,
             buffer_device_address: false,
             subgroup_shuffle: subgroup

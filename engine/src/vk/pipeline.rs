@@ -81,6 +81,9 @@ pub struct GraphicsPipelineDesc<'a> {
     pub specialization: &'a [SpecValue],
     /// ORTHOGRAPHIC ([`ORTHOGRAPHIC_CONSTANT_ID`]): built for an orthographic camera.
     pub orthographic: bool,
+    /// Drawn over what is there: each attachment blended by its output's alpha (0 keeps the
+    /// pixel: `discard` costs a CPU rasterizer the whole shader), the alpha itself kept.
+    pub overlay: bool,
 }
 
 /// A pipeline and its layout (one push-constant range), destroyed together.
@@ -163,12 +166,23 @@ impl Pipeline {
             .depth_test_enable(true)
             .depth_write_enable(true)
             .depth_compare_op(desc.depth_compare);
+        // An overlay blends every attachment alike (independentBlend is not required): its
+        // shader writes alpha 0 wherever an attachment is to be kept.
         let blend_attachments: Vec<vk::PipelineColorBlendAttachmentState> = desc
             .color_formats
             .iter()
-            .map(|_| {
-                vk::PipelineColorBlendAttachmentState::default()
-                    .color_write_mask(vk::ColorComponentFlags::RGBA)
+            .map(|_| match desc.overlay {
+                false => vk::PipelineColorBlendAttachmentState::default()
+                    .color_write_mask(vk::ColorComponentFlags::RGBA),
+                true => vk::PipelineColorBlendAttachmentState::default()
+                    .blend_enable(true)
+                    .src_color_blend_factor(vk::BlendFactor::SRC_ALPHA)
+                    .dst_color_blend_factor(vk::BlendFactor::ONE_MINUS_SRC_ALPHA)
+                    .color_blend_op(vk::BlendOp::ADD)
+                    .src_alpha_blend_factor(vk::BlendFactor::ZERO)
+                    .dst_alpha_blend_factor(vk::BlendFactor::ONE)
+                    .alpha_blend_op(vk::BlendOp::ADD)
+                    .color_write_mask(vk::ColorComponentFlags::RGBA),
             })
             .collect();
         let blend =

@@ -1,0 +1,204 @@
+#version 450
+// Antialiasing's resolve (README, "Effects"; engine: render::antialias). The glyph pass left
+// the nearest glyph per pixel centre in the visibility words (common/antialias.glsl). A pixel
+// whose 3×3 neighbourhood holds one glyph (or none) everywhere is left as drawn: silhouettes
+// are convex, so a glyph covering the nine centres covers the whole pixel. Any other pixel is
+// a silhouette pixel: AA_SAMPLES rays through it (a Hammersley set) are cast exactly, each
+// against every glyph of the neighbourhood (ray ∩ ellipsoid in its unit-sphere frame, as
+// ellipsoid_analytic.frag), the nearest shaded as the glyph pass shades (with its ambient
+// occlusion and shadows), the background where none is hit, and the mean written. No sorting:
+// each sample finds its own nearest surface, so edges over the background, over other glyphs
+// and where glyphs cut each other are all blended right. Depth stays the centre's, and the
+// debug attachment (accuracy) what the glyph pass wrote there (the pipeline leaves it).
+#extension GL_EXT_buffer_reference : require
+#extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
+#extension GL_EXT_control_flow_attributes : require
+#include "common/config.glsl"
+#include "common/glyph.glsl"
+#include "common/splat.glsl"
+#include "common/antialias.glsl"
+#ifdef EFFECT_MAPS
+#include "common/effects.glsl"
+#endif
+
+// engine: render::antialias::ResolvePush (128 bytes).
+layout(push_constant) uniform Resolve {
+    vec4 eye_near;    // eye (relative to the scene origin), near-plane distance
+    vec4 forward;     // unit view direction; w: width (u32 bits)
+    vec4 right;       // x-extent per NDC unit (right·tan·aspect, or right·half width); w: height
+    vec4 up;          // y-extent per NDC unit (up·tan, or up·half height); w: samples
+    vec4 background;  // rgb; w: the effect maps' resolution (u32 bits)
+    Instances instances;
+    AaVisibility vis;
+#ifdef EFFECT_MAPS
+    EffectMaps effect_maps;
+#else
+    uint64_t no_effect_maps;
+#endif
+} frame;
+
+#include "common/shading.glsl"
+
+layout(location = 0) out vec4 out_color;
+#ifdef DEBUG_OUTPUTS
+layout(location = 1) out vec4 out_debug;  // alpha 0: kept as the glyph pass wrote it
+#endif
+
+// Shaded samples per silhouette pixel (engine: Effects::aa): a specialisation constant, so the
+// sample loop unrolls and each sample's nearest hit lives in registers (arrays indexed at run
+// time live in memory on lavapipe, one gather per lane and access).
+layout(constant_id = 0) const uint AA_SAMPLES = 8u;
+
+// One glyph of the neighbourhood, in its unit-sphere frame: the ray through pixel offset
+// (x, y) from the centre starts at o + x·ox + y·oy and runs along d + x·dx + y·dy (one of the
+// two pairs is zero: perspective rays share the eye, orthographic ones the direction).
+struct Candidate {
+    vec3 o, ox, oy;
+    vec3 d, dx, dy;
+    vec3 radii;
+    vec3 color;
+#ifdef EFFECT_SHADOWS
+    vec4 light_local;  // the light in the glyph frame (w: penumbra k)
+#endif
+    uint glyph;
+};
+
+Candidate candidate(uint glyph, vec3 origin, vec3 dir, vec3 step_x, vec3 step_y) {
+    Glyph g = load_glyph(frame.instances, glyph);
+    mat3 Rt = transpose(g.R);
+    vec3 inv_r = 1.0 / g.radii;
+    Candidate c;
+    c.o = (Rt * (origin - g.center)) * inv_r;
+    c.d = (Rt * dir) * inv_r;
+    vec3 sx = (Rt * step_x) * inv_r, sy = (Rt * step_y) * inv_r;
+    if (ORTHOGRAPHIC == 1u) {
+        c.ox = sx; c.oy = sy; c.dx = vec3(0.0); c.dy = vec3(0.0);
+    } else {
+        c.ox = vec3(0.0); c.oy = vec3(0.0); c.dx = sx; c.dy = sy;
+    }
+    c.radii = g.radii;
+    c.color = g.color;
+#ifdef EFFECT_SHADOWS
+    vec4 light = effect_light(frame.effect_maps);
+    c.light_local = vec4(Rt * light.xyz, light.w);
+#endif
+    c.glyph = glyph;
+    return c;
+}
+
+// Distance (in units of the unnormalised direction: the view depth) to the candidate's
+// surface along the ray at pixel offset xy, or -1: the entry, or from inside the exit, past
+// the near plane. q: the hit in the unit-sphere frame.
+float candidate_hit(Candidate c, vec2 xy, out vec3 q) {
+    vec3 o = c.o + xy.x * c.ox + xy.y * c.oy;
+    vec3 d = c.d + xy.x * c.dx + xy.y * c.dy;
+    float a = dot(d, d);
+    float s_closest = -dot(o, d) / a;
+    vec3 foot = o + s_closest * d;
+    float h2 = 1.0 - dot(foot, foot);
+    q = vec3(0.0);
+    if (h2 < 0.0) return -1.0;
+    float half_chord = sqrt(h2 / a);
+    float near = frame.eye_near.w;
+    float s = s_closest - half_chord >= near ? s_closest - half_chord : s_closest + half_chord;
+    if (s < near) return -1.0;
+    q = o + s * d;
+    return s;
+}
+
+// The candidate's shaded colour at unit-frame hit q seen along the ray at offset xy.
+vec3 candidate_color(Candidate c, vec2 xy, vec3 q) {
+    vec3 n = normalize(q / c.radii);  // glyph-frame normal ∝ Λ⁻¹q
+    vec3 d = (c.d + xy.x * c.dx + xy.y * c.dy) * c.radii;
+    vec3 color = shade(c.color, n, -normalize(d));
+#ifdef EFFECT_MAPS
+#ifdef EFFECT_AO
+    const bool ao = true;
+#else
+    const bool ao = false;
+#endif
+#ifdef EFFECT_SHADOWS
+    const bool shadows = true;
+    vec4 light_local = c.light_local;
+#else
+    const bool shadows = false;
+    vec4 light_local = vec4(0.0);
+#endif
+    float f = effect_factor(frame.effect_maps, floatBitsToUint(frame.background.w), c.glyph, q,
+                            n, light_local, ao, shadows);
+    color = distinct_from_background(color * f);
+#endif
+    return color;
+}
+
+// Sample i's offset from the pixel centre: Hammersley (x stratified, y the base-2 radical
+// inverse of i), centred on the pixel.
+vec2 sample_offset(uint i) {
+    return vec2((float(i) + 0.5) / float(AA_SAMPLES),
+                float(bitfieldReverse(i)) * 2.3283064e-10 + 0.5 / float(AA_SAMPLES)) - 0.5;
+}
+
+void main() {
+    uvec2 size = uvec2(floatBitsToUint(frame.forward.w), floatBitsToUint(frame.right.w));
+    ivec2 p = ivec2(gl_FragCoord.xy);
+    uint64_t centre = frame.vis.px[p.y * size.x + p.x];
+    // The neighbourhood's glyph ids (record + 1; 0: none), and which are the first of their
+    // value and not 0: the candidates.
+    uint ids[9];
+    [[unroll]] for (int k = 0; k < 9; ++k) {
+        ivec2 q = clamp(p + ivec2(k % 3 - 1, k / 3 - 1), ivec2(0), ivec2(size) - 1);
+        ids[k] = uint(frame.vis.px[q.y * size.x + q.x] & 0xFFFFFFFFul);
+    }
+    bool mixed = false;
+    uint firsts = 0u;
+    [[unroll]] for (int k = 0; k < 9; ++k) {
+        mixed = mixed || ids[k] != ids[4];
+        bool first = ids[k] != 0u;
+        [[unroll]] for (int j = 0; j < k; ++j) first = first && ids[j] != ids[k];
+        if (first) firsts |= 1u << k;
+    }
+    gl_FragDepth = uintBitsToFloat(uint(centre >> 32));
+#ifdef DEBUG_OUTPUTS
+    out_debug = vec4(0.0);
+#endif
+    if (!mixed) {
+        // Kept as drawn (alpha 0 under the pipeline's blend; `discard` would cost lavapipe
+        // the whole shader for the stamp).
+        out_color = vec4(0.0);
+        return;
+    }
+
+    // The centre's ray and its change per pixel, in world units (scene origin relative).
+    vec2 ndc = (vec2(p) + 0.5) / vec2(size) * 2.0 - 1.0;
+    ndc.y = -ndc.y;
+    vec3 step_x = frame.right.xyz * (2.0 / float(size.x));
+    vec3 step_y = -frame.up.xyz * (2.0 / float(size.y));
+    vec3 origin = frame.eye_near.xyz, dir = frame.forward.xyz;
+    vec3 across = ndc.x * frame.right.xyz + ndc.y * frame.up.xyz;
+    if (ORTHOGRAPHIC == 1u) origin += across; else dir += across;
+
+    // Each sample's nearest hit so far and its colour (the background until one is hit).
+    float best[AA_SAMPLES];
+    vec3 color[AA_SAMPLES];
+    [[unroll]] for (uint i = 0u; i < AA_SAMPLES; ++i) {
+        best[i] = 3.4e38;
+        color[i] = frame.background.rgb;
+    }
+    while (firsts != 0u) {
+        int k = findLSB(firsts);
+        firsts &= firsts - 1u;
+        Candidate c = candidate(ids[k] - 1u, origin, dir, step_x, step_y);
+        [[unroll]] for (uint i = 0u; i < AA_SAMPLES; ++i) {
+            vec2 xy = sample_offset(i);
+            vec3 q;
+            float s = candidate_hit(c, xy, q);
+            if (s >= 0.0 && s < best[i]) {
+                best[i] = s;
+                color[i] = candidate_color(c, xy, q);
+            }
+        }
+    }
+    vec3 sum = vec3(0.0);
+    [[unroll]] for (uint i = 0u; i < AA_SAMPLES; ++i) sum += color[i];
+    out_color = vec4(sum / float(AA_SAMPLES), 1.0);
+}

@@ -1,0 +1,291 @@
+//! Antialiasing (`--effects aa`, README "Effects") on lavapipe, validation on: silhouette pixels
+//! against the CPU's supersampled exact reference (64 exact rays per pixel, f64), everything
+//! else left as drawn, more samples closer, and the extremes finite and no worse than without.
+
+mod common;
+
+use common::{assert_clean, context};
+use glam::{DQuat, DVec3, Vec3};
+use glyphmarch::accuracy::antialiasing::{reference_image, silhouette_error, REFERENCE_SIDE};
+use glyphmarch::scene::effects::Effects;
+use glyphmarch::scene::Projection;
+use glyphmarch::{Camera, Ellipsoid, Method, Renderer, Scene};
+
+fn scene_of(glyphs: Vec<Ellipsoid>, camera: Camera) -> Scene {
+    let mut scene = Scene::from_json(r#"{"glyphs": []}"#).unwrap();
+    for g in &glyphs {
+        g.validate("test glyph").unwrap();
+    }
+    scene.listed = glyphs;
+    scene.camera = Some(camera);
+    scene.background = [0.08, 0.08, 0.1];
+    scene
+}
+
+/// Two overlapping ellipsoids (one edge over the background, one over the other glyph, and
+/// where they cut each other) and a block of touching, variously oriented ones.
+fn scenes() -> Vec<(&'static str, Scene)> {
+    let g =
+        |c: DVec3, rot: DQuat, r: DVec3, color: Vec3| common::rotated_ellipsoid(c, rot, r, color);
+    let two = vec![
+        g(
+            DVec3::new(-0.3, 0.0, 0.0),
+            DQuat::from_rotation_z(0.35),
+            DVec3::new(1.2, 0.6, 0.5),
+            Vec3::new(0.9, 0.4, 0.2),
+        ),
+        g(
+            DVec3::new(0.4, 0.1, 0.3),
+            DQuat::from_euler(glam::EulerRot::XYZ, 0.5, 0.2, -0.7),
+            DVec3::new(0.9, 0.8, 0.4),
+            Vec3::new(0.2, 0.6, 0.9),
+        ),
+    ];
+    let mut block = Vec::new();
+    for k in 0..27 {
+        let (x, y, z) = ((k % 3) as f64, ((k / 3) % 3) as f64, (k / 9) as f64);
+        let rot = DQuat::from_euler(glam::EulerRot::XYZ, 0.3 * k as f64, 0.7 * x, 0.4 * y);
+        let radii = DVec3::new(0.6, 0.3 + 0.05 * (k % 3) as f64, 0.25);
+        let color = Vec3::new(
+            0.3 + 0.2 * x as f32,
+            0.8 - 0.2 * y as f32,
+            0.4 + 0.2 * z as f32,
+        );
+        block.push(g(DVec3::new(x, y, z), rot, radii, color));
+    }
+    let cam = |eye: DVec3, target: DVec3| Camera::new(eye, target, DVec3::Y, 40.0).unwrap();
+    vec![
+        (
+            "two overlapping",
+            scene_of(two, cam(DVec3::new(0.0, 0.0, 6.0), DVec3::ZERO)),
+        ),
+        (
+            "block",
+            scene_of(block, cam(DVec3::new(4.5, 3.5, 6.5), DVec3::splat(1.0))),
+        ),
+    ]
+}
+
+/// With 8 samples per silhouette pixel the mean error on silhouette pixels is at most a third
+/// of the error without antialiasing (the issue's target), for sdf and analytic, box and quad
+/// proxies, perspective and orthographic; 16 samples come closer than 4.
+#[test]
+fn silhouettes_match_the_supersampled_reference() {
+    let ctx = context();
+    let size = (96, 96);
+    let mut failures = Vec::new();
+    for (name, mut scene) in scenes() {
+        for projection in [Projection::Perspective, Projection::Orthographic] {
+            scene.set_projection(projection);
+            let camera = scene.camera_or_default();
+            let mut r = Renderer::new(&ctx, &scene, size).unwrap();
+            let reference = reference_image(
+                &scene,
+                &r.drawn_camera(&camera),
+                size,
+                r.near_plane(&camera),
+                REFERENCE_SIDE,
+            );
+            for method in ["analytic", "sdf", "analytic:proxy=box"] {
+                let method: Method = method.parse().unwrap();
+                r.set_effects(&scene, Effects::NONE).unwrap();
+                let without = r.render(method, &camera).unwrap();
+                let (plain, n) = silhouette_error(&without, &reference);
+                let mut errs = Vec::new();
+                for list in ["aa", "aa=4", "aa=16"] {
+                    r.set_effects(&scene, Effects::parse(list).unwrap())
+                        .unwrap();
+                    let with = r.render(method, &camera).unwrap();
+                    let (err, _) = silhouette_error(&with, &reference);
+                    eprintln!(
+                        "{name} {projection:?} {method} {list}: mean {:.2}/255 (without {:.2}), \
+                         p99 {:.1} over {n} px",
+                        err.mean, plain.mean, err.p99
+                    );
+                    errs.push(err.mean);
+                }
+                if n < 200 || errs[0] * 3.0 > plain.mean || errs[2] >= errs[1] {
+                    failures.push(format!(
+                        "{name} {projection:?} {method}: {n} px, without {:.2}, aa/aa=4/aa=16 \
+                         {errs:.2?}",
+                        plain.mean
+                    ));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert_clean(&ctx);
+}
+
+/// Only silhouette pixels change: wherever the reference's 3×3 neighbourhood shows one glyph
+/// (or the background) everywhere, the colour is the one drawn without antialiasing, and the
+/// depth is the same at every pixel.
+#[test]
+fn only_silhouette_pixels_change() {
+    let ctx = context();
+    let size = (80, 80);
+    for (name, scene) in scenes() {
+        let camera = scene.camera_or_default();
+        let mut r = Renderer::new(&ctx, &scene, size).unwrap();
+        let reference = reference_image(&scene, &camera, size, r.near_plane(&camera), 4);
+        let method: Method = "analytic".parse().unwrap();
+        let without = r.render(method, &camera).unwrap();
+        r.set_effects(&scene, Effects::parse("aa").unwrap())
+            .unwrap();
+        let with = r.render(method, &camera).unwrap();
+        assert_eq!(with.depth, without.depth, "{name}: depth");
+        let (w, h) = (size.0 as i64, size.1 as i64);
+        let (mut interior, mut changed_interior, mut changed) = (0, 0, 0);
+        for j in 0..h {
+            for i in 0..w {
+                let k = (j * w + i) as usize;
+                let same = with.rgba[4 * k..4 * k + 3] == without.rgba[4 * k..4 * k + 3];
+                changed += !same as usize;
+                let near_edge = (-2..=2).any(|dj| {
+                    (-2..=2).any(|di| {
+                        let (x, y) = (i + di, j + dj);
+                        (0..w).contains(&x)
+                            && (0..h).contains(&y)
+                            && reference[(y * w + x) as usize].silhouette
+                    })
+                });
+                if !near_edge {
+                    interior += 1;
+                    changed_interior += !same as usize;
+                }
+            }
+        }
+        eprintln!("{name}: {changed} px changed, {changed_interior} of {interior} interior");
+        assert!(changed > 100, "{name}: {changed} px changed");
+        assert!(interior > 1000, "{name}: {interior} interior px");
+        assert_eq!(changed_interior, 0, "{name}");
+    }
+    assert_clean(&ctx);
+}
+
+/// The extremes with antialiasing (and with it and both map effects): needles, disks, tiny and
+/// huge glyphs, a huge glyph beside tiny ones, the eye inside a glyph. Depth stays finite, and
+/// the silhouettes are no worse than without antialiasing, on average and at the 99th
+/// percentile (sub-pixel glyphs that no pixel centre sees stay missing in both). From inside a
+/// glyph only its inner side shows, no silhouette: the image is the one without.
+#[test]
+fn extremes_stay_finite_and_no_worse() {
+    let ctx = context();
+    let rot = DQuat::from_euler(glam::EulerRot::XYZ, 0.4, 0.7, 0.2);
+    let row = |n: usize, step: DVec3, radii: DVec3, scale: f64| -> Vec<Ellipsoid> {
+        (0..n)
+            .map(|k| {
+                let r = DQuat::from_rotation_z(0.3 * k as f64) * rot;
+                let c = step * (k as f64 - (n as f64 - 1.0) / 2.0) * scale;
+                common::rotated_ellipsoid(c, r, radii * scale, Vec3::new(0.9, 0.7, 0.4))
+            })
+            .collect()
+    };
+    let cam = |eye: DVec3, target: DVec3| Camera::new(eye, target, DVec3::Y, 40.0).unwrap();
+    let mut mixed = row(
+        9,
+        DVec3::new(1.0, 0.3, 0.2),
+        DVec3::new(0.6, 0.4, 0.3),
+        1e-3,
+    );
+    mixed.push(common::rotated_ellipsoid(
+        DVec3::new(0.0, -1e3, 0.0),
+        rot,
+        DVec3::splat(999.0),
+        Vec3::new(0.3, 0.5, 0.8),
+    ));
+    let mut inside = row(5, DVec3::new(1.2, 0.0, 0.0), DVec3::new(0.5, 0.4, 0.3), 1.0);
+    inside.push(common::rotated_ellipsoid(
+        DVec3::new(0.0, 0.0, 2.0),
+        DQuat::IDENTITY,
+        DVec3::new(3.0, 3.0, 1.0),
+        Vec3::new(0.3, 0.5, 0.8),
+    ));
+    let cases = vec![
+        (
+            "needles",
+            row(
+                7,
+                DVec3::new(0.15, 0.03, 0.0),
+                DVec3::new(0.5, 1e-3, 1e-3),
+                1.0,
+            ),
+            cam(DVec3::new(0.0, 0.15, 0.9), DVec3::ZERO),
+        ),
+        (
+            "disks",
+            row(
+                7,
+                DVec3::new(0.0, 0.25, 0.1),
+                DVec3::new(1.0, 1.0, 1e-4),
+                1.0,
+            ),
+            cam(DVec3::new(0.5, 1.0, 5.0), DVec3::ZERO),
+        ),
+        (
+            "tiny",
+            row(
+                9,
+                DVec3::new(1.0, 0.3, 0.2),
+                DVec3::new(0.6, 0.4, 0.3),
+                1e-9,
+            ),
+            cam(DVec3::new(0.0, 1e-9, 9e-9), DVec3::ZERO),
+        ),
+        (
+            "huge",
+            row(9, DVec3::new(1.0, 0.3, 0.2), DVec3::new(0.6, 0.4, 0.3), 1e8),
+            cam(DVec3::new(0.0, 1e8, 9e8), DVec3::ZERO),
+        ),
+        (
+            "huge beside tiny",
+            mixed,
+            cam(DVec3::new(0.0, 0.002, 0.012), DVec3::ZERO),
+        ),
+        (
+            "eye inside a glyph",
+            inside,
+            cam(DVec3::new(0.0, 0.0, 2.2), DVec3::ZERO),
+        ),
+    ];
+    let size = (64, 64);
+    let mut failures = Vec::new();
+    for (name, glyphs, camera) in cases {
+        let scene = scene_of(glyphs, camera);
+        let mut r = Renderer::new(&ctx, &scene, size).unwrap();
+        let reference = reference_image(&scene, &camera, size, r.near_plane(&camera), 8);
+        for method in ["analytic", "sdf"] {
+            let method: Method = method.parse().unwrap();
+            r.set_effects(&scene, Effects::NONE).unwrap();
+            let without = r.render(method, &camera).unwrap();
+            let (plain, n) = silhouette_error(&without, &reference);
+            for list in ["aa", "aa,ao,shadows"] {
+                r.set_effects(&scene, Effects::parse(list).unwrap())
+                    .unwrap();
+                let with = r.render(method, &camera).unwrap();
+                assert!(with.depth.iter().all(|d| d.is_finite()), "{name}: depth");
+                if list != "aa" {
+                    continue;
+                }
+                let (err, _) = silhouette_error(&with, &reference);
+                eprintln!(
+                    "{name} {method}: mean {:.2}/255 (without {:.2}), p99 {:.1} (without \
+                     {:.1}) over {n} px",
+                    err.mean, plain.mean, err.p99, plain.p99
+                );
+                if name == "eye inside a glyph" {
+                    assert_eq!(n, 0, "{name}");
+                    assert_eq!(with.rgba, without.rgba, "{name}");
+                } else if n < 20 || err.mean > plain.mean || err.p99 > plain.p99 + 2.0 {
+                    failures.push(format!(
+                        "{name} {method}: {n} px, mean {:.2} vs {:.2}, p99 {:.1} vs {:.1}",
+                        err.mean, plain.mean, err.p99, plain.p99
+                    ));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert_clean(&ctx);
+}
