@@ -132,13 +132,28 @@ fn effects_are_built_only_when_asked_for() {
     let maps = r.effect_maps().expect("maps built");
     // 32 glyphs × 4 × 5 words (each row's pairs of vertices) + the 4-word header.
     assert_eq!(maps.bytes(), (32 * 20 + 4) * 4);
+    // The pipeline does not depend on the map's resolution (a push constant).
     assert!(
-        r.built_pipelines()
-            .iter()
-            .any(|p| p.ends_with("with ao,map=4")),
+        r.built_pipelines().iter().any(|p| p.ends_with("with ao")),
         "{:?}",
         r.built_pipelines()
     );
+    assert!(
+        r.built_pipelines().iter().all(|p| !p.contains("antialias")),
+        "{:?}",
+        r.built_pipelines()
+    );
+    // Antialiasing: the glyph pipeline that records, and its resolve.
+    r.set_effects(&scene, Effects::parse("aa=4").unwrap())
+        .unwrap();
+    r.render(sdf, &camera).unwrap();
+    for want in ["with aa", "antialiasing resolve, 4 samples"] {
+        assert!(
+            r.built_pipelines().iter().any(|p| p.contains(want)),
+            "{want}: {:?}",
+            r.built_pipelines()
+        );
+    }
     // Methods without effects are refused while effects are on, drawn again once they are off.
     let poly = "poly100".parse().unwrap();
     assert!(r

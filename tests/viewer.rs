@@ -758,7 +758,7 @@ fn losing_the_display_mid_run_exits_1() {
 
 /// Keys `a` and `h` toggle ambient occlusion and shadows: the window then shows what
 /// `render --effects ao,shadows` draws; switching to a method without effects turns them off
-/// (said on stderr), and `--effects` starts with them.
+/// (said on stderr), and `--effects` starts with them. Key `e` toggles antialiasing.
 #[test]
 fn keys_toggle_effects() {
     let x = Xvfb::start();
@@ -819,4 +819,26 @@ fn keys_toggle_effects() {
         .arg(&shot);
     assert_clean_run(&run(cmd));
     assert!(mean_diff(&read_png(&shot), &with) < 0.05);
+    // Key `e`: antialiasing, the headless `render --effects aa`.
+    remove_screenshots(&dir);
+    let mut cmd = x.command();
+    cmd.current_dir(&dir)
+        .arg("view")
+        .arg(&scene)
+        .args(["--method", "sdf", "--size", "320x240"])
+        .args(["--script-keys", "e,s", "--validation"]);
+    let stderr = assert_clean_run(&run(cmd));
+    assert!(stderr.contains("effects: aa ("), "{stderr}");
+    let aa_shot = read_png(&dir.join("glyphmarch-view-000.png"));
+    let aa = render_sdf_320x240(&scene, &["--effects", "aa"], &dir.join("render_aa.png"));
+    assert!(
+        mean_diff(&aa, &without) > 0.05,
+        "{}",
+        mean_diff(&aa, &without)
+    );
+    assert!(
+        mean_diff(&aa_shot, &aa) < 0.05,
+        "{}",
+        mean_diff(&aa_shot, &aa)
+    );
 }

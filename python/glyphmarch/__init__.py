@@ -305,8 +305,9 @@ def render(
         Draw orientation letters (R/L, A/P, S/I) at the edges.
     effects : str, optional
         ``"ao"``, ``"shadows"``, ``"ao,shadows"`` (``",map=N"`` for the per-glyph maps'
-        resolution, default 12): ambient occlusion and soft shadows, for the sdf and analytic
-        methods (``--effects``; the README's "Effects").
+        resolution, default 12): ambient occlusion and soft shadows; ``"aa"`` (``"aa=N"``:
+        N shaded samples per silhouette pixel, default 8): antialiasing; any combination, for
+        the sdf and analytic methods (``--effects``; the README's "Effects").
     light : (float, float, float), optional
         The direction towards the shadows' light, world coordinates (``--light``; default over
         the camera's left shoulder).

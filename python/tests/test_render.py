@@ -93,6 +93,14 @@ def test_effects_match_the_cli(synthetic, cli):
     assert_same_image(image, png, size)
     plain = glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size)
     assert (plain != image).any()
+    smooth = glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="aa")
+    png = d / "cli-aa.png"
+    cli("render", "--evals", f["evals"], "--evecs", f["evecs"], "--size", "90x90",
+        "--effects", "aa", "--out", png)
+    assert_same_image(smooth, png, size)
+    assert (plain != smooth).any()
+    with pytest.raises(glyphmarch.InputError, match="samples per silhouette pixel"):
+        glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="aa=1")
     with pytest.raises(glyphmarch.InputError, match="applies to the sdf and analytic"):
         glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="ao",
                           method="poly100")

@@ -169,6 +169,14 @@ impl AntialiasPass {
         Ok(())
     }
 
+    /// Names of the resolve pipelines built.
+    pub fn pipeline_names(&self) -> Vec<String> {
+        self.resolves
+            .iter()
+            .map(|r| format!("antialiasing resolve, {} samples ({})", r.samples, r.maps))
+            .collect()
+    }
+
     /// Device address of the visibility words (the glyph pass's `aa_vis`).
     pub fn visibility_address(&self) -> u64 {
         self.visibility.device_address()

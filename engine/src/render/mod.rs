@@ -235,6 +235,9 @@ impl Renderer {
                 .iter()
                 .map(|p| format!("splat[{}]", p.settings.label())),
         );
+        if let Some(a) = &self.antialias {
+            v.extend(a.pipeline_names());
+        }
         let mut polys: Vec<u32> = self.poly.keys().copied().collect();
         polys.sort_unstable();
         v.extend(polys.into_iter().map(|n| format!("poly{n}")));
