@@ -112,20 +112,13 @@ vec3 candidate_color(Candidate c, vec2 xy, vec3 q) {
     vec3 d = (c.d + xy.x * c.dx + xy.y * c.dy) * c.radii;
     vec3 color = shade(c.color, n, -normalize(d));
 #ifdef EFFECT_MAPS
-#ifdef EFFECT_AO
-    const bool ao = true;
-#else
-    const bool ao = false;
-#endif
 #ifdef EFFECT_SHADOWS
-    const bool shadows = true;
     vec4 light_local = c.light_local;
 #else
-    const bool shadows = false;
     vec4 light_local = vec4(0.0);
 #endif
-    float f = effect_factor(frame.effect_maps, floatBitsToUint(frame.background.w), c.glyph, q,
-                            n, light_local, ao, shadows);
+    float f = pipeline_effect_factor(frame.effect_maps, floatBitsToUint(frame.background.w),
+                                     c.glyph, q, n, light_local);
     color = distinct_from_background(color * f);
 #endif
     return color;

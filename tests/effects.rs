@@ -206,91 +206,19 @@ fn orthographic_views_match_the_reference_too() {
 #[test]
 fn extremes_stay_free_of_nan_and_dark_speckles() {
     let ctx = context();
-    let rot = DQuat::from_euler(glam::EulerRot::XYZ, 0.4, 0.7, 0.2);
-    let row = |n: usize, step: DVec3, radii: DVec3, scale: f64| -> Vec<Ellipsoid> {
-        (0..n)
-            .map(|k| {
-                let r = DQuat::from_rotation_z(0.3 * k as f64) * rot;
-                glyph(
-                    step * (k as f64 - (n as f64 - 1.0) / 2.0) * scale,
-                    r,
-                    radii * scale,
-                )
-            })
-            .collect()
+    // Each case's largest mean error in 1/255.
+    let bound = |name: &str| match name {
+        "disks" => 19.0,
+        "huge beside tiny" => 1.0,
+        "eye inside a glyph" => 7.5,
+        _ => 3.0,
     };
-    let cam = |eye: DVec3, target: DVec3| Camera::new(eye, target, DVec3::Y, 40.0).unwrap();
-    // (name, glyphs, camera, largest mean error in 1/255)
-    let mut cases: Vec<(&str, Vec<Ellipsoid>, Camera, f64)> = vec![
-        (
-            "needles",
-            row(
-                7,
-                DVec3::new(0.15, 0.03, 0.0),
-                DVec3::new(0.5, 1e-3, 1e-3),
-                1.0,
-            ),
-            cam(DVec3::new(0.0, 0.15, 0.9), DVec3::ZERO),
-            3.0,
-        ),
-        (
-            "disks",
-            row(
-                7,
-                DVec3::new(0.0, 0.25, 0.1),
-                DVec3::new(1.0, 1.0, 1e-4),
-                1.0,
-            ),
-            cam(DVec3::new(0.5, 1.0, 5.0), DVec3::ZERO),
-            19.0,
-        ),
-        (
-            "tiny",
-            row(
-                9,
-                DVec3::new(1.0, 0.3, 0.2),
-                DVec3::new(0.6, 0.4, 0.3),
-                1e-9,
-            ),
-            cam(DVec3::new(0.0, 1e-9, 9e-9), DVec3::ZERO),
-            3.0,
-        ),
-        (
-            "huge",
-            row(9, DVec3::new(1.0, 0.3, 0.2), DVec3::new(0.6, 0.4, 0.3), 1e8),
-            cam(DVec3::new(0.0, 1e8, 9e8), DVec3::ZERO),
-            3.0,
-        ),
-    ];
-    let mut mixed = row(
-        9,
-        DVec3::new(1.0, 0.3, 0.2),
-        DVec3::new(0.6, 0.4, 0.3),
-        1e-3,
-    );
-    mixed.push(glyph(DVec3::new(0.0, -1e3, 0.0), rot, DVec3::splat(999.0)));
-    cases.push((
-        "huge beside tiny",
-        mixed,
-        cam(DVec3::new(0.0, 0.002, 0.012), DVec3::ZERO),
-        1.0,
-    ));
-    let mut inside = row(5, DVec3::new(1.2, 0.0, 0.0), DVec3::new(0.5, 0.4, 0.3), 1.0);
-    inside.push(glyph(
-        DVec3::new(0.0, 0.0, 2.0),
-        DQuat::IDENTITY,
-        DVec3::new(3.0, 3.0, 1.0),
-    ));
-    cases.push((
-        "eye inside a glyph",
-        inside,
-        cam(DVec3::new(0.0, 0.0, 2.2), DVec3::ZERO),
-        7.5,
-    ));
+    let cases = common::extreme_cases();
     let size = (64, 64);
     let effects = Effects::parse("ao,shadows").unwrap();
     let mut failures = Vec::new();
-    for (name, glyphs, camera, bound) in cases {
+    for (name, glyphs, camera) in cases {
+        let bound = bound(name);
         let mut scene = Scene::from_json(r#"{"glyphs": []}"#).unwrap();
         for g in &glyphs {
             g.validate(name).unwrap();

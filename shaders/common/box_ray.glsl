@@ -130,20 +130,13 @@ float ray_depth(BoxRay r, float t) {
 // with the effects the pipeline was built for (EFFECT_AO, EFFECT_SHADOWS), still distinct from
 // the background (shading.glsl). v_light_local: the light in the glyph's frame.
 vec3 apply_effects(vec3 c, uint glyph, vec3 u, vec3 n) {
-#ifdef EFFECT_AO
-    const bool ao = true;
-#else
-    const bool ao = false;
-#endif
 #ifdef EFFECT_SHADOWS
-    const bool shadows = true;
     vec4 light = v_light_local;
 #else
-    const bool shadows = false;
     vec4 light = vec4(0.0);
 #endif
-    float f = effect_factor(frame.effect_maps, effect_map_resolution(), glyph, u, n, light, ao,
-                            shadows);
+    float f = pipeline_effect_factor(frame.effect_maps, effect_map_resolution(), glyph, u, n,
+                                     light);
     return distinct_from_background(c * f);
 }
 #endif

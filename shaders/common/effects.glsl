@@ -82,4 +82,20 @@ float effect_factor(EffectMaps maps, uint n, uint g, vec3 u, vec3 normal, vec4 l
     if (shadows) factor *= 1.0 - SHADOW_STRENGTH * (1.0 - min(v.y, own_shadow(normal, light_local)));
     return factor;
 }
+// effect_factor with the effects the pipeline was built for (EFFECT_AO, EFFECT_SHADOWS);
+// `light_local` is read only with shadows.
+float pipeline_effect_factor(EffectMaps maps, uint n, uint g, vec3 u, vec3 normal,
+                             vec4 light_local) {
+#ifdef EFFECT_AO
+    const bool ao = true;
+#else
+    const bool ao = false;
+#endif
+#ifdef EFFECT_SHADOWS
+    const bool shadows = true;
+#else
+    const bool shadows = false;
+#endif
+    return effect_factor(maps, n, g, u, normal, light_local, ao, shadows);
+}
 #endif  // COMMON_EFFECTS_GLSL

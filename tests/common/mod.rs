@@ -363,3 +363,89 @@ pub fn read_png(path: &Path) -> Png {
         rgba: buf,
     }
 }
+
+/// The extremes every effect is tested on: needles (500:1), disks (10⁴:1), glyphs of 1e-9 and
+/// 1e8, a glyph 10⁶ times larger beside tiny ones, the eye inside a glyph. (name, glyphs,
+/// camera), the glyphs in one colour.
+pub fn extreme_cases() -> Vec<(&'static str, Vec<Ellipsoid>, glyphmarch::Camera)> {
+    use glam::{DQuat, Vec3};
+    let color = Vec3::new(0.9, 0.7, 0.4);
+    let rot = DQuat::from_euler(glam::EulerRot::XYZ, 0.4, 0.7, 0.2);
+    let row = |n: usize, step: DVec3, radii: DVec3, scale: f64| -> Vec<Ellipsoid> {
+        (0..n)
+            .map(|k| {
+                let r = DQuat::from_rotation_z(0.3 * k as f64) * rot;
+                let c = step * (k as f64 - (n as f64 - 1.0) / 2.0) * scale;
+                rotated_ellipsoid(c, r, radii * scale, color)
+            })
+            .collect()
+    };
+    let cam =
+        |eye: DVec3, target: DVec3| glyphmarch::Camera::new(eye, target, DVec3::Y, 40.0).unwrap();
+    let mut mixed = row(
+        9,
+        DVec3::new(1.0, 0.3, 0.2),
+        DVec3::new(0.6, 0.4, 0.3),
+        1e-3,
+    );
+    mixed.push(rotated_ellipsoid(
+        DVec3::new(0.0, -1e3, 0.0),
+        rot,
+        DVec3::splat(999.0),
+        color,
+    ));
+    let mut inside = row(5, DVec3::new(1.2, 0.0, 0.0), DVec3::new(0.5, 0.4, 0.3), 1.0);
+    inside.push(rotated_ellipsoid(
+        DVec3::new(0.0, 0.0, 2.0),
+        DQuat::IDENTITY,
+        DVec3::new(3.0, 3.0, 1.0),
+        color,
+    ));
+    vec![
+        (
+            "needles",
+            row(
+                7,
+                DVec3::new(0.15, 0.03, 0.0),
+                DVec3::new(0.5, 1e-3, 1e-3),
+                1.0,
+            ),
+            cam(DVec3::new(0.0, 0.15, 0.9), DVec3::ZERO),
+        ),
+        (
+            "disks",
+            row(
+                7,
+                DVec3::new(0.0, 0.25, 0.1),
+                DVec3::new(1.0, 1.0, 1e-4),
+                1.0,
+            ),
+            cam(DVec3::new(0.5, 1.0, 5.0), DVec3::ZERO),
+        ),
+        (
+            "tiny",
+            row(
+                9,
+                DVec3::new(1.0, 0.3, 0.2),
+                DVec3::new(0.6, 0.4, 0.3),
+                1e-9,
+            ),
+            cam(DVec3::new(0.0, 1e-9, 9e-9), DVec3::ZERO),
+        ),
+        (
+            "huge",
+            row(9, DVec3::new(1.0, 0.3, 0.2), DVec3::new(0.6, 0.4, 0.3), 1e8),
+            cam(DVec3::new(0.0, 1e8, 9e8), DVec3::ZERO),
+        ),
+        (
+            "huge beside tiny",
+            mixed,
+            cam(DVec3::new(0.0, 0.002, 0.012), DVec3::ZERO),
+        ),
+        (
+            "eye inside a glyph",
+            inside,
+            cam(DVec3::new(0.0, 0.0, 2.2), DVec3::ZERO),
+        ),
+    ]
+}

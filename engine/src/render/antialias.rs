@@ -122,15 +122,7 @@ impl AntialiasPass {
             return Ok(());
         }
         let mut defines = self.attachments.defines().to_vec();
-        if maps.maps() {
-            defines.push(("EFFECT_MAPS", "1"));
-        }
-        if maps.ao {
-            defines.push(("EFFECT_AO", "1"));
-        }
-        if maps.shadows {
-            defines.push(("EFFECT_SHADOWS", "1"));
-        }
+        defines.extend(maps.shader_defines());
         let pipeline = Pipeline::graphics(
             ctx,
             &GraphicsPipelineDesc {
@@ -180,11 +172,6 @@ impl AntialiasPass {
     /// Device address of the visibility words (the glyph pass's `aa_vis`).
     pub fn visibility_address(&self) -> u64 {
         self.visibility.device_address()
-    }
-
-    /// Device bytes it adds per pixel.
-    pub fn bytes_per_pixel(&self) -> u64 {
-        8
     }
 
     /// Clears the visibility words before the glyph pass (outside rendering), after the

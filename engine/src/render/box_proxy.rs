@@ -162,18 +162,7 @@ impl ProxyPass {
                 defines.push(("QUAD_BOUNDS_BOX", "1"));
             }
         }
-        if effects.maps() {
-            defines.push(("EFFECT_MAPS", "1"));
-        }
-        if effects.ao {
-            defines.push(("EFFECT_AO", "1"));
-        }
-        if effects.shadows {
-            defines.push(("EFFECT_SHADOWS", "1"));
-        }
-        if effects.aa.is_some() {
-            defines.push(("EFFECT_AA", "1"));
-        }
+        defines.extend(effects.shader_defines());
         let push_constant_size = match effects.any() {
             true => std::mem::size_of::<EffectFrameConstants>(),
             false => std::mem::size_of::<FrameConstants>(),

@@ -84,6 +84,25 @@ impl Effects {
         }
     }
 
+    /// The `#define`s of a shader built for these effects (frame.glsl, effects.glsl,
+    /// antialias.glsl; engine/build/shader_variants.rs lists the built sets).
+    pub fn shader_defines(&self) -> Vec<(&'static str, &'static str)> {
+        let mut d = Vec::new();
+        if self.maps() {
+            d.push(("EFFECT_MAPS", "1"));
+        }
+        if self.ao {
+            d.push(("EFFECT_AO", "1"));
+        }
+        if self.shadows {
+            d.push(("EFFECT_SHADOWS", "1"));
+        }
+        if self.aa.is_some() {
+            d.push(("EFFECT_AA", "1"));
+        }
+        d
+    }
+
     /// These effects without antialiasing (what the maps and the glyph shaders' shading need).
     pub fn without_aa(self) -> Effects {
         Effects { aa: None, ..self }
