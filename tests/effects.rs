@@ -143,11 +143,15 @@ fn effects_are_built_only_when_asked_for() {
         "{:?}",
         r.built_pipelines()
     );
-    // Antialiasing: the glyph pipeline that records, and its resolve.
+    // Antialiasing: the glyph pipeline that records, the listing pass and the shading pass.
     r.set_effects(&scene, Effects::parse("aa=4").unwrap())
         .unwrap();
     r.render(sdf, &camera).unwrap();
-    for want in ["with aa", "antialiasing resolve, 4 samples"] {
+    for want in [
+        "with aa",
+        "antialiasing classify",
+        "antialiasing shade, 4 samples",
+    ] {
         assert!(
             r.built_pipelines().iter().any(|p| p.contains(want)),
             "{want}: {:?}",

@@ -45,7 +45,7 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
         add(&["cone_box.vert", "cone_sdf.frag"], with(&[]));
         // Ambient occlusion and shadows (render/effect_maps.rs) and antialiasing
         // (render/antialias.rs) in the sdf and analytic proxies: every non-empty subset of the
-        // three; the antialiasing resolve for each subset of the first two.
+        // three (antialiasing's compute passes are listed below).
         for set in 1..8u32 {
             let (ao, shadows, aa) = (set & 1 != 0, set & 2 != 0, set & 4 != 0);
             let mut maps: Vec<(&'static str, &'static str)> = Vec::new();
@@ -69,9 +69,6 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
             quad.push(("QUAD_PROXY", "1"));
             add(&["ellipsoid_quad.vert"], quad.clone());
             add(&files, quad);
-            if aa {
-                add(&["fullscreen.vert", "antialias_resolve.frag"], with(&maps));
-            }
         }
         // The compute splat (render/splat.rs): its march, the resolve pass, and the raster half
         // for the glyphs too large to splat, in quads.
@@ -114,6 +111,22 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
     out.push(("depth_pyramid.comp", Vec::new()));
     // The effect maps, once per scene (render/effect_maps.rs).
     out.push(("effect_maps.comp", Vec::new()));
+    // Antialiasing (render/antialias.rs): the silhouette listing, and the shading for each
+    // subset of the map effects it shades with.
+    out.push(("antialias_classify.comp", Vec::new()));
+    for set in 0..4u32 {
+        let mut maps: Vec<(&'static str, &'static str)> = Vec::new();
+        if set != 0 {
+            maps.push(("EFFECT_MAPS", "1"));
+        }
+        if set & 1 != 0 {
+            maps.push(("EFFECT_AO", "1"));
+        }
+        if set & 2 != 0 {
+            maps.push(("EFFECT_SHADOWS", "1"));
+        }
+        out.push(("antialias_shade.comp", maps));
+    }
     out
 }
 

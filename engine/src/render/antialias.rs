@@ -1,21 +1,26 @@
 //! Antialiasing (`--effects aa`): silhouette pixels cast again, exactly, with several shaded
-//! samples each (README, "Effects").
+//! samples each (README, "Antialiasing").
 //!
 //! 1. The sdf and analytic glyph pass, built with `EFFECT_AA`, records per pixel the glyph its
 //!    centre sees: a 64-bit `atomicMax` of (reversed-Z depth ‖ record index + 1) into a
 //!    visibility buffer, 8 bytes per pixel (the splat path's encoding), beside its colour.
-//! 2. After the ellipsoids (the rendering ended and resumed, so the words are complete), a
-//!    full-screen pass (`antialias_resolve.frag`) leaves every pixel whose 3×3 neighbourhood
-//!    holds one glyph, or none, as drawn: silhouettes are convex, so the glyph covering the
-//!    nine centres covers the pixel. Each other pixel is a silhouette pixel: N rays through it
-//!    are intersected exactly with the neighbourhood's glyphs, each sample's nearest hit shaded
-//!    as the glyph pass shades it (ambient occlusion and shadows included), the background
-//!    where none is hit, and the mean written. Every sample finds its own nearest surface, so
-//!    edges over the background, over other glyphs and where glyphs cut each other blend
-//!    right with no sorting and no second layer stored.
-//! 3. Cones and the orientation letters are drawn after it, not antialiased.
+//! 2. After the ellipsoids' rendering, a compute pass (`antialias_classify.comp`) lists the
+//!    silhouette pixels: those whose 3×3 neighbourhood of centres sees more than one glyph,
+//!    or glyph and background. A pixel whose nine centres see one glyph is left as drawn:
+//!    silhouettes are convex, so that glyph covers the pixel.
+//! 3. A second compute pass (`antialias_shade.comp`, dispatched indirectly: one group per 64
+//!    listed pixels) intersects N rays through each listed pixel exactly with the glyphs of
+//!    its neighbourhood, shades each sample's nearest hit as the glyph pass shades it
+//!    (ambient occlusion and shadows included), the background where none is hit, and writes
+//!    the mean into the colour target (a storage image for this). Every sample finds its own
+//!    nearest surface, so edges over the background, over other glyphs and where glyphs cut
+//!    each other blend right with no sorting and no second layer stored. Listing first keeps
+//!    the costly part on full SIMD lanes of silhouette pixels only (on a CPU rasterizer a
+//!    full-screen fragment pass ran it for the busiest lane of every stamp).
+//! 4. Rendering resumes for the cones and the orientation letters, not antialiased.
 //!
-//! Nothing of this exists without `aa`: no buffer, pipeline, atomic or shader variant.
+//! Nothing of this exists without `aa`: no buffer, pipeline, atomic, storage usage or shader
+//! variant.
 
 use std::sync::Arc;
 
@@ -24,20 +29,38 @@ use gpu_allocator::MemoryLocation;
 
 use super::effect_maps::EffectMaps;
 use super::instances::InstanceBuffer;
-use super::target::{Attachments, DEPTH_FORMAT};
-use super::FRONT_FACE;
 use crate::error::{Error, Result};
 use crate::scene::camera::Projection;
 use crate::scene::effects::Effects;
 use crate::scene::{Camera, FrameConstants};
-use crate::vk::command::{Encoder, RenderPass};
-use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline, SpecValue};
-use crate::vk::{Buffer, Context};
+use crate::vk::command::{Encoder, ImageTransition};
+use crate::vk::descriptor::StorageImageSet;
+use crate::vk::pipeline::{Pipeline, SpecValue};
+use crate::vk::{Buffer, Context, Image};
 
-/// What the resolve pushes (`antialias_resolve.frag`, `Resolve`): everything it reads per frame.
+/// Pixels of a row one listing invocation takes (`AA_RUN` in common/antialias.glsl).
+const RUN: u32 = 8;
+
+/// What the listing pass pushes (`antialias_classify.comp`).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct ResolvePush {
+struct ClassifyPush {
+    /// Device address of the visibility words.
+    ids: u64,
+    /// Device address of the silhouette list.
+    list: u64,
+    /// The target's width and height.
+    size: [u32; 2],
+    /// The most shading groups to count (each then loops over its share of the list).
+    max_groups: u32,
+    _pad: u32,
+}
+
+/// What the shading pass pushes (`antialias_shade.comp`, `Shade`): everything it reads per
+/// frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct ShadePush {
     /// Eye relative to the scene origin, near-plane distance.
     pub eye_near: [f32; 4],
     /// Unit view direction; w: the target's width (u32 bits).
@@ -55,44 +78,80 @@ pub struct ResolvePush {
     pub visibility: u64,
     /// Device address of the effect maps (0 without ambient occlusion and shadows).
     pub maps: u64,
+    /// Device address of the silhouette list.
+    pub list: u64,
 }
 
-/// One resolve pipeline: for the map effects (ambient occlusion, shadows) it shades with and
+/// One shading pipeline: for the map effects (ambient occlusion, shadows) it shades with and
 /// its samples per pixel (a specialisation constant: its loop unrolls).
-struct Resolve {
+struct Shade {
     maps: Effects,
     samples: u32,
     pipeline: Pipeline,
 }
 
-/// The visibility words and the resolve pipelines of one target.
+/// The visibility words, the silhouette list and the two passes of one target.
 pub struct AntialiasPass {
     visibility: Buffer,
+    silhouettes: Buffer,
+    target: StorageImageSet,
     size: (u32, u32),
-    resolves: Vec<Resolve>,
-    attachments: Attachments,
+    classify: Pipeline,
+    shades: Vec<Shade>,
     projection: Projection,
+    /// The most groups the shading pass runs ([`shading_groups_cap`]).
+    max_groups: u32,
 }
 
-fn visibility_buffer(ctx: &Arc<Context>, size: (u32, u32)) -> Result<Buffer> {
-    let bytes = size.0 as u64 * size.1 as u64 * 8;
-    Buffer::new(
+/// The most groups the shading pass is dispatched with. On a GPU, one per 64 listed pixels up
+/// to 65,535 (the spec's minimum per dimension; the shader loops over the rest). On a CPU
+/// driver, 8 per core: lavapipe pays a large set-up per group of this shader whatever the
+/// group's work (measured on the FURY ROI slice, `bench --count-instructions`: one group per 64
+/// listed pixels of a shading pass that returned at once cost 4.6e7 instructions, more than
+/// the frame without antialiasing; 16 groups, each looping over its share, cut the whole frame
+/// from 2.09e8 to 1.64e8 with the same image).
+fn shading_groups_cap(ctx: &Context) -> u32 {
+    if ctx.info.kind == "cpu" {
+        let cores = std::thread::available_parallelism().map_or(2, |n| n.get()) as u32;
+        (8 * cores).clamp(16, 65_535)
+    } else {
+        65_535
+    }
+}
+
+fn pixels(size: (u32, u32)) -> u64 {
+    size.0 as u64 * size.1 as u64
+}
+
+/// The per-pixel buffers: the visibility words (8 bytes per pixel) and the silhouette list
+/// (its 16-byte header, then room for every pixel: 4 bytes each).
+fn buffers(ctx: &Arc<Context>, size: (u32, u32)) -> Result<(Buffer, Buffer)> {
+    use vk::BufferUsageFlags as U;
+    let usage = U::STORAGE_BUFFER | U::SHADER_DEVICE_ADDRESS | U::TRANSFER_DST;
+    let visibility = Buffer::new(
         ctx,
         "antialiasing visibility words",
-        bytes,
-        vk::BufferUsageFlags::STORAGE_BUFFER
-            | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS
-            | vk::BufferUsageFlags::TRANSFER_DST,
+        pixels(size) * 8,
+        usage,
         MemoryLocation::GpuOnly,
-    )
+    )?;
+    let silhouettes = Buffer::new(
+        ctx,
+        "antialiasing silhouette list",
+        16 + pixels(size) * 4,
+        usage | U::INDIRECT_BUFFER,
+        MemoryLocation::GpuOnly,
+    )?;
+    Ok((visibility, silhouettes))
 }
 
 impl AntialiasPass {
-    /// The visibility words for a target of `size`, with `attachments`, for `projection`.
+    /// The buffers and the listing pass for a target of `size` whose colour image is `color`
+    /// (created with STORAGE usage), for `projection`.
     pub fn new(
         ctx: &Arc<Context>,
         size: (u32, u32),
-        attachments: Attachments,
+        color: &Image,
         projection: Projection,
     ) -> Result<Self> {
         if !ctx.info.antialiasing {
@@ -102,49 +161,49 @@ impl AntialiasPass {
                 ctx.info.name
             )));
         }
+        let (visibility, silhouettes) = buffers(ctx, size)?;
+        let classify = Pipeline::compute(
+            ctx,
+            "antialiasing classify",
+            "antialias_classify.comp",
+            &[],
+            std::mem::size_of::<ClassifyPush>() as u32,
+            &[],
+            false,
+        )?;
         Ok(AntialiasPass {
-            visibility: visibility_buffer(ctx, size)?,
+            visibility,
+            silhouettes,
+            target: StorageImageSet::new(ctx, "antialiasing colour target", color)?,
             size,
-            resolves: Vec::new(),
-            attachments,
+            classify,
+            shades: Vec::new(),
             projection,
+            max_groups: shading_groups_cap(ctx),
         })
     }
 
-    /// Builds the resolve for `effects`' map effects and samples, once.
+    /// Builds the shading pass for `effects`' map effects and samples, once.
     pub fn prepare(&mut self, ctx: &Arc<Context>, effects: Effects) -> Result<()> {
-        let (maps, samples) = resolve_key(effects);
+        let (maps, samples) = shade_key(effects);
         if self
-            .resolves
+            .shades
             .iter()
             .any(|r| r.maps == maps && r.samples == samples)
         {
             return Ok(());
         }
-        let mut defines = self.attachments.defines().to_vec();
-        defines.extend(maps.shader_defines());
-        let pipeline = Pipeline::graphics(
+        let pipeline = Pipeline::compute_with_image(
             ctx,
-            &GraphicsPipelineDesc {
-                name: &format!("antialiasing resolve, {samples} samples ({maps})"),
-                vertex_shader: "fullscreen.vert",
-                fragment_shader: "antialias_resolve.frag",
-                defines: &defines,
-                bindings: &[],
-                attributes: &[],
-                cull: vk::CullModeFlags::NONE,
-                front_face: FRONT_FACE,
-                // Every pixel it keeps gets back the depth it had (the centre's).
-                depth_compare: vk::CompareOp::ALWAYS,
-                color_formats: self.attachments.formats(),
-                depth_format: DEPTH_FORMAT,
-                push_constant_size: std::mem::size_of::<ResolvePush>() as u32,
-                specialization: &[SpecValue::U32(samples)],
-                orthographic: self.projection == Projection::Orthographic,
-                overlay: true,
-            },
+            &shade_name(samples, maps),
+            "antialias_shade.comp",
+            &maps.shader_defines(),
+            std::mem::size_of::<ShadePush>() as u32,
+            &[SpecValue::U32(samples)],
+            self.projection == Projection::Orthographic,
+            Some(&self.target),
         )?;
-        self.resolves.push(Resolve {
+        self.shades.push(Shade {
             maps,
             samples,
             pipeline,
@@ -152,20 +211,21 @@ impl AntialiasPass {
         Ok(())
     }
 
-    /// Follows a resized target (the device must be done with the old buffer).
-    pub fn resize(&mut self, ctx: &Arc<Context>, size: (u32, u32)) -> Result<()> {
+    /// Follows a replaced target of `size` whose colour image is `color` (the device must be
+    /// done with the old one).
+    pub fn resize(&mut self, ctx: &Arc<Context>, size: (u32, u32), color: &Image) -> Result<()> {
         if size != self.size {
-            self.visibility = visibility_buffer(ctx, size)?;
+            (self.visibility, self.silhouettes) = buffers(ctx, size)?;
             self.size = size;
         }
+        self.target.point_at(color);
         Ok(())
     }
 
-    /// Names of the resolve pipelines built.
+    /// Names of the pipelines built.
     pub fn pipeline_names(&self) -> Vec<String> {
-        self.resolves
-            .iter()
-            .map(|r| format!("antialiasing resolve, {} samples ({})", r.samples, r.maps))
+        std::iter::once("antialiasing classify".to_string())
+            .chain(self.shades.iter().map(|r| shade_name(r.samples, r.maps)))
             .collect()
     }
 
@@ -174,74 +234,110 @@ impl AntialiasPass {
         self.visibility.device_address()
     }
 
-    /// Clears the visibility words before the glyph pass (outside rendering), after the
-    /// previous frame's resolve has read them.
+    /// Clears the visibility words and the silhouette list before the glyph pass (outside
+    /// rendering), after the previous frame's passes have read them.
     pub fn record_clear(&self, enc: &mut Encoder<'_>) {
         use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
+        let storage = A::SHADER_STORAGE_READ | A::SHADER_STORAGE_WRITE;
         enc.memory_barrier(
             (
-                S::FRAGMENT_SHADER,
-                A::SHADER_STORAGE_READ | A::SHADER_STORAGE_WRITE,
+                S::FRAGMENT_SHADER | S::COMPUTE_SHADER | S::DRAW_INDIRECT,
+                storage | A::INDIRECT_COMMAND_READ,
             ),
             (S::ALL_TRANSFER, A::TRANSFER_WRITE),
         );
         enc.fill_buffer(&self.visibility, 0);
+        // No group and no pixel listed yet: VkDispatchIndirectCommand {0, 1, 1}, count 0.
+        enc.update_buffer(&self.silhouettes, bytemuck::bytes_of(&[0u32, 1, 1, 0]));
         enc.memory_barrier(
             (S::ALL_TRANSFER, A::TRANSFER_WRITE),
-            (
-                S::FRAGMENT_SHADER,
-                A::SHADER_STORAGE_READ | A::SHADER_STORAGE_WRITE,
-            ),
+            (S::FRAGMENT_SHADER | S::COMPUTE_SHADER, storage),
         );
     }
 
-    /// Between the glyph pass's rendering and the resolve's (outside rendering): the atomics
-    /// and depth writes done before the resolve reads and writes.
-    pub fn record_barrier(&self, enc: &mut Encoder<'_>) {
-        use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
-        let tests = S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS;
-        enc.memory_barrier(
-            (
-                S::FRAGMENT_SHADER | tests,
-                A::SHADER_STORAGE_WRITE | A::DEPTH_STENCIL_ATTACHMENT_WRITE,
-            ),
-            (
-                S::FRAGMENT_SHADER | tests,
-                A::SHADER_STORAGE_READ
-                    | A::DEPTH_STENCIL_ATTACHMENT_READ
-                    | A::DEPTH_STENCIL_ATTACHMENT_WRITE,
-            ),
-        );
-    }
-
-    /// The resolve, inside the resumed rendering: `samples` per silhouette pixel, shaded with
-    /// `effects`' map effects (whose maps are `maps`). `prepare(effects)` must have run.
+    /// After the glyph pass's rendering has ended: lists the silhouette pixels and shades
+    /// them, `samples` each with `effects`' map effects (whose maps are `maps`), into `color`
+    /// (the target's colour image, left in COLOR_ATTACHMENT_OPTIMAL for rendering to resume).
+    /// `prepare(effects)` must have run.
     #[allow(clippy::too_many_arguments)]
-    pub fn draw(
+    pub fn record_resolve(
         &self,
-        pass: &mut RenderPass<'_, '_>,
+        enc: &mut Encoder<'_>,
         camera: &Camera,
         frame: &FrameConstants,
         glyphs: &InstanceBuffer,
         effects: Effects,
         maps: Option<&EffectMaps>,
+        color: &Image,
     ) {
-        let (key, samples) = resolve_key(effects);
-        let Some(resolve) = self
-            .resolves
+        use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
+        let (key, samples) = shade_key(effects);
+        let Some(shade) = self
+            .shades
             .iter()
             .find(|r| r.maps == key && r.samples == samples)
         else {
             return;
         };
-        let push = resolve_push(camera, frame, self.size, samples, glyphs, self, maps);
-        pass.bind_pipeline(&resolve.pipeline, &push)
-            .vertices_instanced(3, 1);
+        // The glyph fragments' atomics done before the listing reads them; the colour
+        // attachment's writes before the shading overwrites silhouette pixels.
+        enc.memory_barrier(
+            (S::FRAGMENT_SHADER, A::SHADER_STORAGE_WRITE),
+            (S::COMPUTE_SHADER, A::SHADER_STORAGE_READ),
+        );
+        enc.transition_images(&[ImageTransition {
+            image: color.raw,
+            aspect: vk::ImageAspectFlags::COLOR,
+            from: vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
+            to: vk::ImageLayout::GENERAL,
+            src_stage: S::COLOR_ATTACHMENT_OUTPUT,
+            src_access: A::COLOR_ATTACHMENT_WRITE,
+            dst_stage: S::COMPUTE_SHADER,
+            dst_access: A::SHADER_STORAGE_WRITE,
+        }]);
+        let classify = ClassifyPush {
+            ids: self.visibility.device_address(),
+            list: self.silhouettes.device_address(),
+            size: [self.size.0, self.size.1],
+            max_groups: self.max_groups,
+            _pad: 0,
+        };
+        let runs = self.size.0.div_ceil(RUN) as u64 * self.size.1 as u64;
+        let groups = runs.div_ceil(64);
+        enc.dispatch(
+            &self.classify,
+            &classify,
+            groups.min(u32::MAX as u64) as u32,
+        );
+        enc.memory_barrier(
+            (S::COMPUTE_SHADER, A::SHADER_STORAGE_WRITE),
+            (
+                S::COMPUTE_SHADER | S::DRAW_INDIRECT,
+                A::SHADER_STORAGE_READ | A::INDIRECT_COMMAND_READ,
+            ),
+        );
+        let push = shade_push(camera, frame, self.size, samples, glyphs, self, maps);
+        enc.dispatch_indirect(&shade.pipeline, &push, &self.target, &self.silhouettes);
+        enc.transition_images(&[ImageTransition {
+            image: color.raw,
+            aspect: vk::ImageAspectFlags::COLOR,
+            from: vk::ImageLayout::GENERAL,
+            to: vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
+            src_stage: S::COMPUTE_SHADER,
+            src_access: A::SHADER_STORAGE_WRITE,
+            dst_stage: S::COLOR_ATTACHMENT_OUTPUT,
+            dst_access: A::COLOR_ATTACHMENT_READ | A::COLOR_ATTACHMENT_WRITE,
+        }]);
     }
 }
 
-/// What a resolve pipeline is built for: the map effects, and the samples per pixel.
-fn resolve_key(effects: Effects) -> (Effects, u32) {
+/// A shading pipeline's name.
+fn shade_name(samples: u32, maps: Effects) -> String {
+    format!("antialiasing shade, {samples} samples ({maps})")
+}
+
+/// What a shading pipeline is built for: the map effects, and the samples per pixel.
+fn shade_key(effects: Effects) -> (Effects, u32) {
     let maps = Effects {
         ao: effects.ao,
         shadows: effects.shadows,
@@ -250,8 +346,8 @@ fn resolve_key(effects: Effects) -> (Effects, u32) {
     (maps, effects.aa.unwrap_or(Effects::DEFAULT_AA_SAMPLES))
 }
 
-/// The resolve's constants: the camera's ray basis at the frame's f32 origin.
-fn resolve_push(
+/// The shading pass's constants: the camera's ray basis at the frame's f32 origin.
+fn shade_push(
     camera: &Camera,
     frame: &FrameConstants,
     size: (u32, u32),
@@ -259,7 +355,7 @@ fn resolve_push(
     glyphs: &InstanceBuffer,
     aa: &AntialiasPass,
     maps: Option<&EffectMaps>,
-) -> ResolvePush {
+) -> ShadePush {
     let (f, r, u) = camera.basis();
     let (w, h) = (size.0 as f64, size.1 as f64);
     let half_y = match camera.projection {
@@ -269,7 +365,7 @@ fn resolve_push(
     let half_x = half_y * w / h;
     let v4 = |v: glam::DVec3, bits: u32| [v.x as f32, v.y as f32, v.z as f32, f32::from_bits(bits)];
     let bg = frame.background;
-    ResolvePush {
+    ShadePush {
         eye_near: frame.eye_near,
         forward: v4(f, size.0),
         right: v4(r * half_x, size.1),
@@ -283,5 +379,6 @@ fn resolve_push(
         instances: glyphs.buffer.device_address(),
         visibility: aa.visibility_address(),
         maps: maps.map_or(0, |m| m.address()),
+        list: aa.silhouettes.device_address(),
     }
 }

@@ -112,7 +112,7 @@ pub struct Renderer {
     effect_maps: Vec<EffectMaps>,
     /// The scene's effect parameters, read once (its glyphs and light do not change).
     effect_params: Option<EffectParams>,
-    /// Antialiasing's visibility words and resolve, built when `aa` is first drawn.
+    /// Antialiasing's visibility words, listing and shading passes, built when `aa` is first drawn.
     antialias: Option<AntialiasPass>,
 }
 
@@ -293,7 +293,7 @@ impl Renderer {
         if effects.aa.is_some() && self.underlay.is_some() {
             return Err(crate::error::Error::Usage(
                 "--effects aa: scenes with slice underlays are not antialiased yet (the \
-                 resolve blends silhouettes with the background colour)"
+                 silhouette samples that hit no glyph take the background colour)"
                     .into(),
             ));
         }
@@ -319,6 +319,17 @@ impl Renderer {
                     &self.ctx, glyphs, &spheres, params, resolution,
                 )?);
             }
+        }
+        if effects.aa.is_some() && !self.target.storage {
+            // Antialiasing's shading pass writes the colour image from a compute shader.
+            let size = self.size();
+            self.target = RenderTarget::with_storage(
+                &self.ctx,
+                size.0,
+                size.1,
+                self.target.attachments,
+                true,
+            )?;
         }
         self.effects = effects;
         Ok(())
@@ -436,7 +447,13 @@ impl Renderer {
     /// flight first).
     pub fn resize(&mut self, size: (u32, u32)) -> Result<()> {
         if self.size() != size {
-            self.target = RenderTarget::new(&self.ctx, size.0, size.1, self.target.attachments)?;
+            self.target = RenderTarget::with_storage(
+                &self.ctx,
+                size.0,
+                size.1,
+                self.target.attachments,
+                self.target.storage,
+            )?;
             for p in &mut self.splats {
                 p.resize(&self.ctx, size)?;
             }
@@ -444,7 +461,7 @@ impl Renderer {
                 o.resize(&self.ctx, size)?;
             }
             if let Some(a) = &mut self.antialias {
-                a.resize(&self.ctx, size)?;
+                a.resize(&self.ctx, size, &self.target.color)?;
             }
         }
         Ok(())
@@ -477,7 +494,7 @@ impl Renderer {
                 self.antialias = Some(AntialiasPass::new(
                     &self.ctx,
                     self.size(),
-                    self.target.attachments,
+                    &self.target.color,
                     self.projection,
                 )?);
             }
@@ -599,23 +616,22 @@ impl Renderer {
         let mut pass = if let (Some(occ), Some(glyphs)) = (occlusion, &self.ellipsoids) {
             self.record_occlusion_culled(&mut enc, method, &frame, glyphs, occ)
         } else if let (Some(aa), Some(glyphs)) = (antialias, &self.ellipsoids) {
-            // The resolve reads what every glyph fragment recorded: a rendering of its own.
+            // The listing and shading passes read what every glyph fragment recorded: a
+            // rendering of its own, then compute, then rendering again.
             aa.record_clear(&mut enc);
             let mut pass = self.begin_pass(&mut enc, &frame);
             self.record_ellipsoids(&mut pass, method, camera, &frame, splat);
             drop(pass);
-            aa.record_barrier(&mut enc);
-            let mut pass = self.target.resume(&mut enc);
-            let effects = self.effects_for(method);
-            aa.draw(
-                &mut pass,
+            aa.record_resolve(
+                &mut enc,
                 camera,
                 &frame,
                 glyphs,
-                effects,
+                self.effects_for(method),
                 self.effect_maps(),
+                &self.target.color,
             );
-            pass
+            self.target.resume(&mut enc)
         } else {
             let mut pass = self.begin_pass(&mut enc, &frame);
             self.record_ellipsoids(&mut pass, method, camera, &frame, splat);

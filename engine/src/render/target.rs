@@ -57,6 +57,9 @@ pub struct RenderTarget {
     debug: Option<(Image, Buffer)>,
     /// Which colour attachments it has.
     pub attachments: Attachments,
+    /// Whether compute shaders can write the colour image (STORAGE usage: antialiasing's
+    /// shading pass); only targets that need it have it.
+    pub storage: bool,
     color_readback: Buffer,
     depth_readback: Buffer,
 }
@@ -211,14 +214,30 @@ impl RenderTarget {
         height: u32,
         attachments: Attachments,
     ) -> Result<Self> {
+        Self::with_storage(ctx, width, height, attachments, false)
+    }
+
+    /// [`RenderTarget::new`], with a colour image compute shaders can write when `storage`.
+    pub fn with_storage(
+        ctx: &Arc<Context>,
+        width: u32,
+        height: u32,
+        attachments: Attachments,
+        storage: bool,
+    ) -> Result<Self> {
         check_size(ctx, width, height)?;
         let extent = vk::Extent2D { width, height };
+        let mut color_usage =
+            vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::TRANSFER_SRC;
+        if storage {
+            color_usage |= vk::ImageUsageFlags::STORAGE;
+        }
         let color = Image::new_2d(
             ctx,
             "colour target",
             extent,
             COLOR_FORMAT,
-            vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::TRANSFER_SRC,
+            color_usage,
             vk::ImageAspectFlags::COLOR,
         )?;
         let depth = Image::new_2d(
@@ -269,6 +288,7 @@ impl RenderTarget {
             depth,
             debug,
             attachments,
+            storage,
             color_readback,
             depth_readback,
         })

@@ -13,6 +13,7 @@ use std::sync::Arc;
 
 use ash::vk;
 
+use super::descriptor::StorageImageSet;
 use super::pipeline::Pipeline;
 use super::resource::subresource_range;
 use super::{Buffer, Context, Image};
@@ -424,6 +425,38 @@ impl<'a> Encoder<'a> {
         let (x, y) = dispatch_grid(groups);
         // SAFETY: recording outside rendering with the compute pipeline just bound.
         unsafe { self.raw.ctx.device.cmd_dispatch(self.raw.cmd, x, y, 1) };
+    }
+
+    /// Binds a compute pipeline built with `image`'s set ([`Pipeline::compute_with_image`]),
+    /// the set, its constants, and dispatches the group counts the device finds in the first
+    /// 12 bytes of `args` (a buffer with INDIRECT_BUFFER usage, written by an earlier pass).
+    pub fn dispatch_indirect<T: bytemuck::Pod>(
+        &mut self,
+        pipeline: &Pipeline,
+        constants: &T,
+        image: &StorageImageSet,
+        args: &Buffer,
+    ) {
+        let device = &self.raw.ctx.device;
+        // SAFETY: recording outside rendering; the pipeline is live, a compute pipeline whose
+        // layout has `image`'s set layout at set 0 and a compute push-constant range of
+        // size_of::<T>(); the set is live and points at a live image.
+        unsafe {
+            device.cmd_bind_pipeline(self.raw.cmd, vk::PipelineBindPoint::COMPUTE, pipeline.raw);
+            device.cmd_bind_descriptor_sets(
+                self.raw.cmd,
+                vk::PipelineBindPoint::COMPUTE,
+                pipeline.layout,
+                0,
+                &[image.set],
+                &[],
+            );
+        }
+        self.raw
+            .push_constants(pipeline, vk::ShaderStageFlags::COMPUTE, constants);
+        // SAFETY: recording outside rendering with the compute pipeline just bound; `args`
+        // holds at least 12 bytes with INDIRECT_BUFFER usage.
+        unsafe { device.cmd_dispatch_indirect(self.raw.cmd, args.raw, 0) };
     }
 
     /// Begins dynamic rendering with a viewport and scissor covering `info`'s render area; the

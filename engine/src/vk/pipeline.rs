@@ -4,6 +4,7 @@ use std::sync::Arc;
 
 use ash::vk;
 
+use super::descriptor::StorageImageSet;
 use super::shader::ShaderModule;
 use super::Context;
 use crate::error::{Result, VkResultExt};
@@ -94,19 +95,21 @@ pub struct Pipeline {
 }
 
 impl Pipeline {
-    /// A pipeline without its handle yet: the layout (one push-constant range for `stages`),
-    /// destroyed with it if building the pipeline fails.
+    /// A pipeline without its handle yet: the layout (one push-constant range for `stages`,
+    /// and `set_layouts`), destroyed with it if building the pipeline fails.
     fn with_layout(
         ctx: &Arc<Context>,
         name: &str,
         stages: vk::ShaderStageFlags,
         push_constant_size: u32,
+        set_layouts: &[vk::DescriptorSetLayout],
     ) -> Result<Self> {
         let ranges = [vk::PushConstantRange::default()
             .stage_flags(stages)
             .offset(0)
             .size(push_constant_size)];
         let layout_info = vk::PipelineLayoutCreateInfo::default()
+            .set_layouts(set_layouts)
             .push_constant_ranges(if push_constant_size > 0 { &ranges } else { &[] });
         // SAFETY: valid create info; owned by the returned Pipeline (destroyed on its drop).
         let layout = unsafe { ctx.device.create_pipeline_layout(&layout_info, None) }
@@ -129,6 +132,7 @@ impl Pipeline {
             desc.name,
             vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
             desc.push_constant_size,
+            &[],
         )?;
 
         let (spec_data, spec_entries) = specialization_data(desc.specialization, desc.orthographic);
@@ -229,9 +233,40 @@ impl Pipeline {
         specialization: &[SpecValue],
         orthographic: bool,
     ) -> Result<Self> {
+        Self::compute_with_image(
+            ctx,
+            name,
+            shader,
+            defines,
+            push_constant_size,
+            specialization,
+            orthographic,
+            None,
+        )
+    }
+
+    /// [`Pipeline::compute`] whose shader also writes a storage image (set 0, binding 0, bound
+    /// with the dispatch), when `image` is given.
+    #[allow(clippy::too_many_arguments)]
+    pub fn compute_with_image(
+        ctx: &Arc<Context>,
+        name: &str,
+        shader: &str,
+        defines: &[(&str, &str)],
+        push_constant_size: u32,
+        specialization: &[SpecValue],
+        orthographic: bool,
+        image: Option<&StorageImageSet>,
+    ) -> Result<Self> {
         let cs = ShaderModule::new(ctx, shader, defines)?;
-        let mut pipeline =
-            Pipeline::with_layout(ctx, name, vk::ShaderStageFlags::COMPUTE, push_constant_size)?;
+        let set_layouts: Vec<vk::DescriptorSetLayout> = image.iter().map(|s| s.layout).collect();
+        let mut pipeline = Pipeline::with_layout(
+            ctx,
+            name,
+            vk::ShaderStageFlags::COMPUTE,
+            push_constant_size,
+            &set_layouts,
+        )?;
         let (spec_data, spec_entries) = specialization_data(specialization, orthographic);
         let spec = vk::SpecializationInfo::default()
             .map_entries(&spec_entries)

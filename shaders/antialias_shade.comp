@@ -1,15 +1,13 @@
 #version 450
-// Antialiasing's resolve (README, "Effects"; engine: render::antialias). The glyph pass left
-// the nearest glyph per pixel centre in the visibility words (common/antialias.glsl). A pixel
-// whose 3×3 neighbourhood holds one glyph (or none) everywhere is left as drawn: silhouettes
-// are convex, so a glyph covering the nine centres covers the whole pixel. Any other pixel is
-// a silhouette pixel: AA_SAMPLES rays through it (a Hammersley set) are cast exactly, each
-// against every glyph of the neighbourhood (ray ∩ ellipsoid in its unit-sphere frame, as
-// ellipsoid_analytic.frag), the nearest shaded as the glyph pass shades (with its ambient
-// occlusion and shadows), the background where none is hit, and the mean written. No sorting:
-// each sample finds its own nearest surface, so edges over the background, over other glyphs
-// and where glyphs cut each other are all blended right. Depth stays the centre's, and the
-// debug attachment (accuracy) what the glyph pass wrote there (the pipeline leaves it).
+// Antialiasing, second compute pass (README, "Antialiasing"; engine: render::antialias): each
+// silhouette pixel antialias_classify.comp listed is cast again. AA_SAMPLES rays through it (a
+// Hammersley set) are intersected exactly with every glyph of its 3×3 neighbourhood (ray ∩
+// ellipsoid in its unit-sphere frame, as ellipsoid_analytic.frag), each sample's nearest hit
+// shaded as the glyph pass shades it (with its ambient occlusion and shadows), the background
+// where none is hit, and the mean written into the colour target. No sorting: each sample
+// finds its own nearest surface, so edges over the background, over other glyphs and where
+// glyphs cut each other are all blended right. Depth and the debug attachment (accuracy) stay
+// what the glyph pass wrote at the centre.
 #extension GL_EXT_buffer_reference : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 #extension GL_EXT_control_flow_attributes : require
@@ -21,28 +19,29 @@
 #include "common/effects.glsl"
 #endif
 
-// engine: render::antialias::ResolvePush (128 bytes).
-layout(push_constant) uniform Resolve {
+layout(local_size_x = 64) in;
+
+// The colour target (engine: render::target, created with STORAGE usage for antialiasing).
+layout(set = 0, binding = 0, rgba8) uniform writeonly image2D target;
+
+// engine: render::antialias::ShadePush (112 bytes).
+layout(push_constant) uniform Shade {
     vec4 eye_near;    // eye (relative to the scene origin), near-plane distance
     vec4 forward;     // unit view direction; w: width (u32 bits)
     vec4 right;       // x-extent per NDC unit (right·tan·aspect, or right·half width); w: height
     vec4 up;          // y-extent per NDC unit (up·tan, or up·half height); w: samples
     vec4 background;  // rgb; w: the effect maps' resolution (u32 bits)
     Instances instances;
-    AaVisibility vis;
+    AaIds ids;
 #ifdef EFFECT_MAPS
     EffectMaps effect_maps;
 #else
     uint64_t no_effect_maps;
 #endif
+    AaSilhouettes list;
 } frame;
 
 #include "common/shading.glsl"
-
-layout(location = 0) out vec4 out_color;
-#ifdef DEBUG_OUTPUTS
-layout(location = 1) out vec4 out_debug;  // alpha 0: kept as the glyph pass wrote it
-#endif
 
 // Shaded samples per silhouette pixel (engine: Effects::aa): a specialisation constant, so the
 // sample loop unrolls and each sample's nearest hit lives in registers (arrays indexed at run
@@ -131,34 +130,21 @@ vec2 sample_offset(uint i) {
                 float(bitfieldReverse(i)) * 2.3283064e-10 + 0.5 / float(AA_SAMPLES)) - 0.5;
 }
 
-void main() {
-    uvec2 size = uvec2(floatBitsToUint(frame.forward.w), floatBitsToUint(frame.right.w));
-    ivec2 p = ivec2(gl_FragCoord.xy);
-    uint64_t centre = frame.vis.px[p.y * size.x + p.x];
+// Listed pixel `pixel` (row-major index), recast and written.
+void shade_pixel(uint pixel, uvec2 size) {
+    ivec2 p = ivec2(pixel % size.x, pixel / size.x);
     // The neighbourhood's glyph ids (record + 1; 0: none), and which are the first of their
     // value and not 0: the candidates.
     uint ids[9];
     [[unroll]] for (int k = 0; k < 9; ++k) {
         ivec2 q = clamp(p + ivec2(k % 3 - 1, k / 3 - 1), ivec2(0), ivec2(size) - 1);
-        ids[k] = uint(frame.vis.px[q.y * size.x + q.x] & 0xFFFFFFFFul);
+        ids[k] = frame.ids.w[2u * (uint(q.y) * size.x + uint(q.x))];
     }
-    bool mixed = false;
     uint firsts = 0u;
     [[unroll]] for (int k = 0; k < 9; ++k) {
-        mixed = mixed || ids[k] != ids[4];
         bool first = ids[k] != 0u;
         [[unroll]] for (int j = 0; j < k; ++j) first = first && ids[j] != ids[k];
         if (first) firsts |= 1u << k;
-    }
-    gl_FragDepth = uintBitsToFloat(uint(centre >> 32));
-#ifdef DEBUG_OUTPUTS
-    out_debug = vec4(0.0);
-#endif
-    if (!mixed) {
-        // Kept as drawn (alpha 0 under the pipeline's blend; `discard` would cost lavapipe
-        // the whole shader for the stamp).
-        out_color = vec4(0.0);
-        return;
     }
 
     // The centre's ray and its change per pixel, in world units (scene origin relative).
@@ -193,5 +179,16 @@ void main() {
     }
     vec3 sum = vec3(0.0);
     [[unroll]] for (uint i = 0u; i < AA_SAMPLES; ++i) sum += color[i];
-    out_color = vec4(sum / float(AA_SAMPLES), 1.0);
+    imageStore(target, p, vec4(sum / float(AA_SAMPLES), 1.0));
+}
+
+void main() {
+    uvec2 size = uvec2(floatBitsToUint(frame.forward.w), floatBitsToUint(frame.right.w));
+    uint count = frame.list.count;
+    // A grid-stride loop: the indirect dispatch counts at most the listing's max_groups
+    // (engine: render::antialias::shading_groups_cap).
+    uint stride = gl_NumWorkGroups.x * AA_GROUP;
+    for (uint i = gl_GlobalInvocationID.x; i < count; i += stride) {
+        shade_pixel(frame.list.px[i], size);
+    }
 }
