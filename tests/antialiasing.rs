@@ -164,6 +164,45 @@ fn only_silhouette_pixels_change() {
     assert_clean(&ctx);
 }
 
+/// A resized target (a window's) keeps antialiasing right: after growing and after shrinking,
+/// the frame is the one a renderer made at that size draws, pixel for pixel (the listing and
+/// shading passes follow the new colour image and buffers), and only the silhouette pixels
+/// differ from the frame without.
+#[test]
+fn resized_targets_antialias_as_new_ones() {
+    let ctx = context();
+    let (name, scene) = scenes().swap_remove(0);
+    let camera = scene.camera_or_default();
+    let method: Method = "analytic".parse().unwrap();
+    let aa = Effects::parse("aa").unwrap();
+    let mut r = Renderer::new(&ctx, &scene, (64, 48)).unwrap();
+    r.set_effects(&scene, aa).unwrap();
+    r.render(method, &camera).unwrap();
+    for size in [(96, 80), (40, 30)] {
+        r.resize(size).unwrap();
+        let resized = r.render(method, &camera).unwrap();
+        let mut fresh = Renderer::new(&ctx, &scene, size).unwrap();
+        let without = fresh.render(method, &camera).unwrap();
+        fresh.set_effects(&scene, aa).unwrap();
+        let new = fresh.render(method, &camera).unwrap();
+        assert_eq!(
+            resized.rgba.len(),
+            (size.0 * size.1 * 4) as usize,
+            "{name} {size:?}"
+        );
+        assert!(
+            resized.rgba == new.rgba,
+            "{name} {size:?}: resized differs from new"
+        );
+        assert!(resized.depth == new.depth, "{name} {size:?}: depth");
+        assert!(
+            resized.rgba != without.rgba,
+            "{name} {size:?}: nothing antialiased"
+        );
+    }
+    assert_clean(&ctx);
+}
+
 /// The extremes with antialiasing (and with it and both map effects): needles, disks, tiny and
 /// huge glyphs, a huge glyph beside tiny ones, the eye inside a glyph. Depth stays finite, and
 /// the silhouettes are no worse than without antialiasing, on average and at the 99th
