@@ -3,10 +3,11 @@
 // silhouette pixel antialias_classify.comp listed is cast again. AA_SAMPLES rays through it (a
 // Hammersley set) are intersected exactly with every glyph of its 3×3 neighbourhood (ray ∩
 // ellipsoid in its unit-sphere frame, as ellipsoid_analytic.frag), each sample's nearest hit
-// shaded as the glyph pass shades it (with its ambient occlusion and shadows), the background
-// where none is hit, and the mean written into the colour target. No sorting: each sample
-// finds its own nearest surface, so edges over the background, over other glyphs and where
-// glyphs cut each other are all blended right. Depth and the debug attachment (accuracy) stay
+// shaded as the glyph pass shades it (with its ambient occlusion and shadows), what is behind
+// the glyphs (the background colour, or the slice underlay as drawn) where none is hit, and
+// the mean written into the colour target. No sorting: each sample finds its own nearest
+// surface, so edges over the background, over other glyphs and where glyphs cut each other
+// are all blended right. Depth and the debug attachment (accuracy) stay
 // what the glyph pass wrote at the centre.
 #extension GL_EXT_buffer_reference : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
@@ -24,7 +25,7 @@ layout(local_size_x = 64) in;
 // The colour target (engine: render::target, created with STORAGE usage for antialiasing).
 layout(set = 0, binding = 0, rgba8) uniform writeonly image2D target;
 
-// engine: render::antialias::ShadePush (112 bytes).
+// engine: render::antialias::ShadePush (120 bytes).
 layout(push_constant) uniform Shade {
     vec4 eye_near;    // eye (relative to the scene origin), near-plane distance
     vec4 forward;     // unit view direction; w: width (u32 bits)
@@ -39,6 +40,7 @@ layout(push_constant) uniform Shade {
     uint64_t no_effect_maps;
 #endif
     AaSilhouettes list;
+    uint64_t behind;  // AaBehind, 0: the background colour is behind every glyph
 } frame;
 
 #include "common/shading.glsl"
@@ -156,12 +158,17 @@ void shade_pixel(uint pixel, uvec2 size) {
     vec3 across = ndc.x * frame.right.xyz + ndc.y * frame.up.xyz;
     if (ORTHOGRAPHIC == 1u) origin += across; else dir += across;
 
-    // Each sample's nearest hit so far and its colour (the background until one is hit).
+    // What a sample that hits no glyph shows: the slice underlay as drawn at this pixel (a
+    // copy taken before the glyphs), or the background colour.
+    vec3 back = frame.background.rgb;
+    if (frame.behind != 0ul) back = unpackUnorm4x8(AaBehind(frame.behind).px[pixel]).rgb;
+
+    // Each sample's nearest hit so far and its colour (what is behind until one is hit).
     float best[AA_SAMPLES];
     vec3 color[AA_SAMPLES];
     [[unroll]] for (uint i = 0u; i < AA_SAMPLES; ++i) {
         best[i] = 3.4e38;
-        color[i] = frame.background.rgb;
+        color[i] = back;
     }
     while (firsts != 0u) {
         int k = findLSB(firsts);

@@ -164,6 +164,71 @@ fn only_silhouette_pixels_change() {
     assert_clean(&ctx);
 }
 
+/// Over a slice underlay the silhouettes blend with the underlay as drawn, not with the
+/// background colour: two glyphs over a uniform grey underlay give, pixel for pixel (within
+/// 1/255), the image of the same glyphs over a background of that grey (the scene's own
+/// background is dark).
+#[test]
+fn silhouettes_blend_with_the_underlay() {
+    use glyphmarch::scene::field::{Affine, AffineSource};
+    use glyphmarch::scene::underlay::UnderlayImage;
+    use glyphmarch::scene::{FieldReport, FieldStats};
+    let ctx = context();
+    let size = (96, 72);
+    let (name, plain) = scenes().swap_remove(0);
+    let camera = plain.camera_or_default();
+    let grey = 153.0 / 255.0;
+    // A plane behind the glyphs, far wider than the view, every texel the same grey.
+    let mut over_underlay = plain.clone();
+    over_underlay.fields.push(FieldReport {
+        what: "test underlay".into(),
+        files: Vec::new(),
+        dims: [1, 1, 1],
+        affine: Affine {
+            linear: glam::DMat3::IDENTITY,
+            offset: DVec3::ZERO,
+            source: AffineSource::Pixdim,
+        },
+        stats: FieldStats::default(),
+        warnings: Vec::new(),
+        underlay: Some(UnderlayImage {
+            corner: DVec3::new(-20.0, -20.0, -3.0),
+            edge_u: DVec3::new(40.0, 0.0, 0.0),
+            edge_v: DVec3::new(0.0, 40.0, 0.0),
+            width: 2,
+            height: 2,
+            values: vec![grey; 4],
+            window: [0.0, 1.0],
+        }),
+    });
+    let mut over_grey = plain.clone();
+    over_grey.background = [grey; 3];
+    let method: Method = "analytic".parse().unwrap();
+    let aa = Effects::parse("aa").unwrap();
+    let draw = |scene: &Scene, effects: Effects| {
+        let mut r = Renderer::new(&ctx, scene, size).unwrap();
+        r.set_effects(scene, effects).unwrap();
+        r.render(method, &camera).unwrap().rgba
+    };
+    let with_underlay = draw(&over_underlay, aa);
+    let with_grey = draw(&over_grey, aa);
+    let without = draw(&over_underlay, Effects::NONE);
+    let differ = |a: &[u8], b: &[u8], by: u8| {
+        (0..a.len() / 4)
+            .filter(|&k| (0..3).any(|c| a[4 * k + c].abs_diff(b[4 * k + c]) > by))
+            .count()
+    };
+    let changed = differ(&with_underlay, &without, 0);
+    eprintln!("{name}: {changed} px antialiased over the underlay");
+    assert!(changed > 100, "{name}: {changed} px antialiased");
+    assert_eq!(
+        differ(&with_underlay, &with_grey, 1),
+        0,
+        "{name}: over the grey"
+    );
+    assert_clean(&ctx);
+}
+
 /// A resized target (a window's) keeps antialiasing right: after growing and after shrinking,
 /// the frame is the one a renderer made at that size draws, pixel for pixel (the listing and
 /// shading passes follow the new colour image and buffers), and only the silhouette pixels

@@ -30,6 +30,12 @@ layout(buffer_reference, std430, buffer_reference_align = 16) buffer AaSilhouett
     uint px[];
 };
 
+// What the target showed before the glyphs were drawn (the slice underlay), RGBA8 per pixel
+// (engine: render::antialias, `behind`; only for scenes with an underlay).
+layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer AaBehind {
+    uint px[];
+};
+
 // Silhouette pixels each shading group takes at a time (the most groups counted: pushed).
 const uint AA_GROUP = 64u;
 

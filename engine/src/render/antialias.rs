@@ -19,6 +19,9 @@
 //!    full-screen fragment pass ran it for the busiest lane of every stamp).
 //! 4. Rendering resumes for the cones and the orientation letters, not antialiased.
 //!
+//! In a scene with a slice underlay the target is also copied once the underlay is drawn,
+//! before the glyphs (4 bytes per pixel): what a sample that hits no glyph shows.
+//!
 //! Nothing of this exists without `aa`: no buffer, pipeline, atomic, storage usage or shader
 //! variant.
 
@@ -29,6 +32,7 @@ use gpu_allocator::MemoryLocation;
 
 use super::effect_maps::EffectMaps;
 use super::instances::InstanceBuffer;
+use super::target::RenderTarget;
 use crate::error::{Error, Result};
 use crate::scene::camera::Projection;
 use crate::scene::effects::Effects;
@@ -80,6 +84,9 @@ pub struct ShadePush {
     pub maps: u64,
     /// Device address of the silhouette list.
     pub list: u64,
+    /// Device address of the colours behind the glyphs (RGBA8 per pixel: the slice
+    /// underlay as drawn), 0 where the background colour is behind them.
+    pub behind: u64,
 }
 
 /// One shading pipeline: for the map effects (ambient occlusion, shadows) it shades with and
@@ -94,6 +101,9 @@ struct Shade {
 pub struct AntialiasPass {
     visibility: Buffer,
     silhouettes: Buffer,
+    /// What the target shows before the glyphs are drawn, 4 bytes per pixel: only for
+    /// scenes with a slice underlay (otherwise the background colour is behind every glyph).
+    behind: Option<Buffer>,
     target: StorageImageSet,
     size: (u32, u32),
     classify: Pipeline,
@@ -145,14 +155,32 @@ fn buffers(ctx: &Arc<Context>, size: (u32, u32)) -> Result<(Buffer, Buffer)> {
     Ok((visibility, silhouettes))
 }
 
+/// The colours behind the glyphs, for a scene with an underlay.
+fn behind_buffer(ctx: &Arc<Context>, size: (u32, u32), underlay: bool) -> Result<Option<Buffer>> {
+    if !underlay {
+        return Ok(None);
+    }
+    use vk::BufferUsageFlags as U;
+    Buffer::new(
+        ctx,
+        "antialiasing colours behind the glyphs",
+        pixels(size) * 4,
+        U::STORAGE_BUFFER | U::SHADER_DEVICE_ADDRESS | U::TRANSFER_DST,
+        MemoryLocation::GpuOnly,
+    )
+    .map(Some)
+}
+
 impl AntialiasPass {
     /// The buffers and the listing pass for a target of `size` whose colour image is `color`
-    /// (created with STORAGE usage), for `projection`.
+    /// (created with STORAGE usage), for `projection`; `underlay`: the scene draws a slice
+    /// underlay behind its glyphs.
     pub fn new(
         ctx: &Arc<Context>,
         size: (u32, u32),
         color: &Image,
         projection: Projection,
+        underlay: bool,
     ) -> Result<Self> {
         if !ctx.info.antialiasing {
             return Err(Error::MissingFeature(format!(
@@ -174,6 +202,7 @@ impl AntialiasPass {
         Ok(AntialiasPass {
             visibility,
             silhouettes,
+            behind: behind_buffer(ctx, size, underlay)?,
             target: StorageImageSet::new(ctx, "antialiasing colour target", color)?,
             size,
             classify,
@@ -216,6 +245,7 @@ impl AntialiasPass {
     pub fn resize(&mut self, ctx: &Arc<Context>, size: (u32, u32), color: &Image) -> Result<()> {
         if size != self.size {
             (self.visibility, self.silhouettes) = buffers(ctx, size)?;
+            self.behind = behind_buffer(ctx, size, self.behind.is_some())?;
             self.size = size;
         }
         self.target.point_at(color);
@@ -227,6 +257,19 @@ impl AntialiasPass {
         std::iter::once("antialiasing classify".to_string())
             .chain(self.shades.iter().map(|r| shade_name(r.samples, r.maps)))
             .collect()
+    }
+
+    /// Copies what `target` shows so far (the underlay, before any glyph) into the colours
+    /// behind the glyphs, between renderings; nothing for a scene without an underlay.
+    pub fn record_behind(&self, enc: &mut Encoder<'_>, target: &RenderTarget) {
+        if let Some(behind) = &self.behind {
+            target.copy_color(enc, behind);
+        }
+    }
+
+    /// Whether the scene has colours behind its glyphs other than the background.
+    pub fn has_behind(&self) -> bool {
+        self.behind.is_some()
     }
 
     /// Device address of the visibility words (the glyph pass's `aa_vis`).
@@ -380,5 +423,6 @@ fn shade_push(
         visibility: aa.visibility_address(),
         maps: maps.map_or(0, |m| m.address()),
         list: aa.silhouettes.device_address(),
+        behind: aa.behind.as_ref().map_or(0, |b| b.device_address()),
     }
 }

@@ -290,13 +290,6 @@ impl Renderer {
     /// builds nothing. They apply to the `sdf` and `analytic` methods, with frustum culling
     /// or none; cones are drawn without them.
     pub fn set_effects(&mut self, scene: &Scene, effects: Effects) -> Result<()> {
-        if effects.aa.is_some() && self.underlay.is_some() {
-            return Err(crate::error::Error::Usage(
-                "--effects aa: scenes with slice underlays are not antialiased yet (the \
-                 silhouette samples that hit no glyph take the background colour)"
-                    .into(),
-            ));
-        }
         if effects.any() && self.culling == Culling::Occlusion {
             return Err(effects_with_occlusion());
         }
@@ -496,6 +489,7 @@ impl Renderer {
                     self.size(),
                     &self.target.color,
                     self.projection,
+                    self.underlay.is_some(),
                 )?);
             }
             if let Some(a) = &mut self.antialias {
@@ -620,6 +614,12 @@ impl Renderer {
             // rendering of its own, then compute, then rendering again.
             aa.record_clear(&mut enc);
             let mut pass = self.begin_pass(&mut enc, &frame);
+            if aa.has_behind() {
+                // The underlay as drawn, for the samples that hit no glyph.
+                drop(pass);
+                aa.record_behind(&mut enc, &self.target);
+                pass = self.target.resume(&mut enc);
+            }
             self.record_ellipsoids(&mut pass, method, camera, &frame, splat);
             drop(pass);
             aa.record_resolve(

@@ -428,6 +428,48 @@ impl RenderTarget {
         )]);
     }
 
+    /// Copies the colour drawn so far into `buffer` (RGBA8 per pixel, row-major) between a
+    /// pass and `resume`: what antialiasing's shading shows where a sample hits no glyph (the
+    /// slice underlay). The copy's writes are made visible to compute shaders' reads.
+    pub fn copy_color(&self, enc: &mut Encoder<'_>, buffer: &Buffer) {
+        use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
+        let color = |from, to, src, dst| {
+            ImageTransition::new(
+                self.color.raw,
+                vk::ImageAspectFlags::COLOR,
+                (from, to),
+                src,
+                dst,
+            )
+        };
+        enc.transition_images(&[color(
+            vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
+            vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+            (S::COLOR_ATTACHMENT_OUTPUT, A::COLOR_ATTACHMENT_WRITE),
+            (S::COPY, A::TRANSFER_READ),
+        )]);
+        enc.copy_image_to_buffer(
+            self.color.in_layout(
+                vk::ImageAspectFlags::COLOR,
+                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+            ),
+            buffer,
+        );
+        enc.transition_images(&[color(
+            vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+            vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
+            (S::COPY, A::empty()),
+            (
+                S::COLOR_ATTACHMENT_OUTPUT,
+                A::COLOR_ATTACHMENT_READ | A::COLOR_ATTACHMENT_WRITE,
+            ),
+        )]);
+        enc.memory_barrier(
+            (S::COPY, A::TRANSFER_WRITE),
+            (S::COMPUTE_SHADER, A::SHADER_STORAGE_READ),
+        );
+    }
+
     /// Starts rendering again on top of what an earlier pass drew (colour and depth kept).
     pub fn resume<'e, 'a>(&self, enc: &'e mut Encoder<'a>) -> RenderPass<'e, 'a> {
         use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
