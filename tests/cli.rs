@@ -323,12 +323,13 @@ fn srgb_encoding_is_the_transfer_function_of_the_linear_image() {
     assert!(changed > 100, "the glyph's colours changed ({changed})");
 }
 
-/// `--effects` and `--light` (README, "Effects"): bad lists, methods without effects,
-/// occlusion culling and bad light directions get errors naming the problem; a good request
-/// renders and changes the picture.
+/// `--effects`, `--light`, the reaches and the penumbra (README, "Effects"): bad lists, methods
+/// without effects, occlusion culling, bad light directions and out-of-range reaches (options
+/// and scene keys) get errors naming the problem; a good request renders and changes the
+/// picture, and other reaches change it again.
 #[test]
 fn effects_options_are_checked() {
-    let cases: [(&[&str], &str); 7] = [
+    let cases: [(&[&str], &str); 10] = [
         (&["--effects", "aa=1"], "samples per silhouette pixel"),
         (&["--effects", "fog"], "unknown effect \"fog\""),
         (&["--effects", "ao,map=1"], "map resolution"),
@@ -345,6 +346,15 @@ fn effects_options_are_checked() {
             "non-zero direction",
         ),
         (&["--effects", "shadows", "--light", "1,2"], "three numbers"),
+        (
+            &["--effects", "ao", "--ao-reach", "0"],
+            "--ao-reach 0 must be",
+        ),
+        (
+            &["--effects", "shadows", "--shadow-reach", "1e9"],
+            "--shadow-reach",
+        ),
+        (&["--effects", "shadows", "--penumbra", "nan"], "--penumbra"),
     ];
     for (k, (extra, needle)) in cases.iter().enumerate() {
         assert_fails_with(&render(GOOD, &format!("effects_bad{k}"), extra), needle);
@@ -354,6 +364,14 @@ fn effects_options_are_checked() {
         r#""size": [64, 64], "light": [0, 0, 0],"#,
     );
     assert_fails_with(&render(&bad_light, "effects_bad_light", &[]), "light");
+    let bad_reach = GOOD.replace(
+        r#""size": [64, 64],"#,
+        r#""size": [64, 64], "shadow_reach": -1,"#,
+    );
+    assert_fails_with(
+        &render(&bad_reach, "effects_bad_reach", &[]),
+        "shadow_reach -1 must be",
+    );
     let two = r#"{"camera": {"eye": [0, 1, 9], "target": [0, 0, 0]}, "size": [64, 64],
       "light": [0, 1, 0.3],
       "glyphs": [{"type": "ellipsoid", "center": [0, 0, 0], "axes": [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
@@ -365,9 +383,21 @@ fn effects_options_are_checked() {
         ("effects_none", &[][..]),
         ("effects_both", &["--effects", "ao,shadows"][..]),
         ("effects_aa", &["--effects", "aa"][..]),
+        (
+            "effects_reaches",
+            &[
+                "--effects",
+                "ao,shadows",
+                "--ao-reach",
+                "3",
+                "--penumbra",
+                "2",
+            ][..],
+        ),
     ] {
         binary::assert_succeeded(&render(two, name, extra));
     }
     assert_ne!(read("effects_none"), read("effects_both"));
+    assert_ne!(read("effects_both"), read("effects_reaches"));
     assert_ne!(read("effects_none"), read("effects_aa"));
 }

@@ -110,6 +110,58 @@ fn maps_match_the_exact_reference() {
     assert_clean(&ctx);
 }
 
+/// The scene's reaches and penumbra (`ao_reach`, `shadow_reach`, `penumbra`) are what the maps
+/// are built with: on the tensor grid with a longer AO reach, a shorter shadow reach and softer
+/// shadows the device still matches the exact reference made with the same settings (within
+/// 2/255 on average), and the picture is not the default settings' one.
+#[test]
+fn reaches_and_penumbra_are_the_scenes() {
+    use glyphmarch::scene::effects::EffectReaches;
+    let ctx = context();
+    let size = (96, 96);
+    let default = tensor_grid(343);
+    let mut tuned = default.clone();
+    tuned.reaches = EffectReaches {
+        ao: 2.0,
+        shadow: 1.5,
+        penumbra: 3.0,
+    };
+    let camera = default.camera_or_default();
+    let method: Method = "analytic".parse().unwrap();
+    for effect in ["ao", "shadows"] {
+        let effects = Effects::parse(effect).unwrap();
+        let mut images = Vec::new();
+        for scene in [&default, &tuned] {
+            let mut r = Renderer::new(&ctx, scene, size).unwrap();
+            let without = r.render(method, &camera).unwrap();
+            r.set_effects(scene, effects).unwrap();
+            let with = r.render(method, &camera).unwrap();
+            let factors = factor_image(scene, &camera, size, without.near(), effects);
+            let (err, n) = effect_error(&with, &without, &factors, scene.background);
+            eprintln!(
+                "{effect} {:?}: mean {:.3}/255, p99 {:.3}/255 over {n} px",
+                scene.reaches, err.mean, err.p99
+            );
+            assert!(n > 1000, "{effect}: {n} px");
+            assert!(
+                err.mean <= 2.0,
+                "{effect} {:?}: mean {:.3}",
+                scene.reaches,
+                err.mean
+            );
+            images.push(with.rgba);
+        }
+        let moved = (0..images[0].len() / 4)
+            .filter(|&k| (0..3).any(|c| images[0][4 * k + c].abs_diff(images[1][4 * k + c]) > 2))
+            .count();
+        assert!(
+            moved > 500,
+            "{effect}: {moved} px differ from the default settings'"
+        );
+    }
+    assert_clean(&ctx);
+}
+
 /// Without an effect nothing is built for them; with one, the maps and the pipelines that read
 /// them, named so.
 #[test]

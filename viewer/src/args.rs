@@ -11,6 +11,7 @@ use glyphmarch::accuracy::Truth;
 use glyphmarch::bench::compare::{parse_tolerance, GateOptions};
 use glyphmarch::bench::runner;
 use glyphmarch::render::Culling;
+use glyphmarch::scene::effects::EffectReaches;
 use glyphmarch::scene::field::{
     Extent, Frame, NegativePolicy, ScaleSpec, SliceSpec, TensorFieldSpec, TensorOrder,
 };
@@ -38,6 +39,8 @@ pub struct Cli {
     pub command: Option<Command>,
 }
 
+// One value per process, parsed once: boxing the big variants would save nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 pub enum Command {
     /// Print what a scene draws as JSON: glyph count, skipped voxels by reason, FA/MD of the
@@ -254,6 +257,17 @@ pub struct EffectsArgs {
     /// scene's `light`, else over the initial camera's left shoulder).
     #[arg(long, value_parser = parse_light, allow_hyphen_values = true)]
     pub light: Option<glam::DVec3>,
+    /// AO reach D of --effects ao, in scene units (the median largest glyph radius; default
+    /// 1; README, "Effects"): how far around a surface point neighbours occlude it.
+    #[arg(long, value_parser = parse_ao_reach)]
+    pub ao_reach: Option<f64>,
+    /// Shadow reach T of --effects shadows, in scene units (default 4): how far towards the
+    /// light a glyph can shadow another.
+    #[arg(long, value_parser = parse_shadow_reach)]
+    pub shadow_reach: Option<f64>,
+    /// Penumbra sharpness k of --effects shadows (default 8; larger: sharper edges).
+    #[arg(long, value_parser = parse_penumbra)]
+    pub penumbra: Option<f64>,
 }
 
 impl EffectsArgs {
@@ -262,12 +276,56 @@ impl EffectsArgs {
         self.effects.unwrap_or_default()
     }
 
-    /// Puts `--light` on the scene.
+    /// Puts `--light`, the reaches and the penumbra on the scene.
     pub fn apply(&self, scene: &mut glyphmarch::Scene) {
         if let Some(l) = self.light {
             scene.light = Some(l);
         }
+        scene.reaches = reaches_over(
+            scene.reaches,
+            self.ao_reach,
+            self.shadow_reach,
+            self.penumbra,
+        );
     }
+}
+
+/// `base` with the reaches and penumbra given on the command line.
+pub fn reaches_over(
+    base: EffectReaches,
+    ao: Option<f64>,
+    shadow: Option<f64>,
+    penumbra: Option<f64>,
+) -> EffectReaches {
+    EffectReaches {
+        ao: ao.unwrap_or(base.ao),
+        shadow: shadow.unwrap_or(base.shadow),
+        penumbra: penumbra.unwrap_or(base.penumbra),
+    }
+}
+
+fn parse_ao_reach(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?}: give a number"))?;
+    EffectReaches::check_reach("--ao-reach", v).map_err(|e| e.to_string())
+}
+
+fn parse_shadow_reach(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?}: give a number"))?;
+    EffectReaches::check_reach("--shadow-reach", v).map_err(|e| e.to_string())
+}
+
+fn parse_penumbra(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?}: give a number"))?;
+    EffectReaches::check_penumbra("--penumbra", v).map_err(|e| e.to_string())
 }
 
 fn parse_effects(s: &str) -> Result<glyphmarch::scene::effects::Effects, String> {
@@ -559,6 +617,15 @@ pub struct BenchArgs {
     /// The direction towards the light of the shadows, world X,Y,Z (see `render`).
     #[arg(long, value_parser = parse_light, allow_hyphen_values = true)]
     pub light: Option<glam::DVec3>,
+    /// AO reach D of the effects, scene units (see `render`; default 1).
+    #[arg(long, value_parser = parse_ao_reach)]
+    pub ao_reach: Option<f64>,
+    /// Shadow reach T, scene units (see `render`; default 4).
+    #[arg(long, value_parser = parse_shadow_reach)]
+    pub shadow_reach: Option<f64>,
+    /// Penumbra sharpness k (see `render`; default 8).
+    #[arg(long, value_parser = parse_penumbra)]
+    pub penumbra: Option<f64>,
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -634,6 +701,16 @@ impl BenchArgs {
         }
         if let Some(l) = self.light {
             a.extend(["--light".into(), format!("{},{},{}", l.x, l.y, l.z)]);
+        }
+        // Only when given, as the light.
+        for (flag, v) in [
+            ("--ao-reach", self.ao_reach),
+            ("--shadow-reach", self.shadow_reach),
+            ("--penumbra", self.penumbra),
+        ] {
+            if let Some(v) = v {
+                a.extend([flag.into(), v.to_string()]);
+            }
         }
         Ok(a)
     }

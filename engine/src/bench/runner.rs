@@ -1,7 +1,7 @@
 //! The paper's experiment: a scene rotating continuously, frame rate per method and glyph
 //! count, timed with GPU timestamps and counted with pipeline statistics.
 
-use crate::scene::effects::Effects;
+use crate::scene::effects::{EffectReaches, Effects};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -67,6 +67,9 @@ pub struct BenchConfig {
     /// The generated grids' light for the effects (`None`: the default; a user scene keeps
     /// its own, which the command line sets).
     pub light: Option<DVec3>,
+    /// The generated grids' effect reaches and penumbra (a user scene keeps its own, which
+    /// the command line sets).
+    pub reaches: EffectReaches,
 }
 
 /// Defaults of the bench, the one place they are written (the CLI takes them from here).
@@ -101,6 +104,7 @@ impl Default for BenchConfig {
             projection: None,
             effects: Vec::new(),
             light: None,
+            reaches: EffectReaches::default(),
         }
     }
 }
@@ -681,6 +685,7 @@ pub fn run(
                     generated.set_projection(p);
                 }
                 generated.light = config.light;
+                generated.reaches = config.reaches;
                 &generated
             }
         };

@@ -205,15 +205,75 @@ pub const SHADOW_REACH_UNITS: f64 = 4.0;
 /// Penumbra sharpness k.
 pub const PENUMBRA: f64 = 8.0;
 
+/// How far the effects look and how soft the shadows are, a scene's choice (scene JSON
+/// `"ao_reach"`, `"shadow_reach"`, `"penumbra"`; `--ao-reach`, `--shadow-reach`,
+/// `--penumbra`): the reaches D and T in scene units ℓ, the penumbra sharpness k.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EffectReaches {
+    /// AO reach D in units ℓ.
+    pub ao: f64,
+    /// Shadow reach T in units ℓ.
+    pub shadow: f64,
+    /// Penumbra sharpness k (larger: sharper shadow edges).
+    pub penumbra: f64,
+}
+
+impl Default for EffectReaches {
+    fn default() -> Self {
+        EffectReaches {
+            ao: AO_REACH_UNITS,
+            shadow: SHADOW_REACH_UNITS,
+            penumbra: PENUMBRA,
+        }
+    }
+}
+
+/// The longest reach accepted, in units ℓ: the maps' neighbour search (and their build time)
+/// grows with the reach cubed.
+pub const MAX_REACH_UNITS: f64 = 16.0;
+/// The shortest reach accepted, in units ℓ.
+pub const MIN_REACH_UNITS: f64 = 0.01;
+/// The penumbra sharpness accepted: from very soft to all but hard.
+pub const PENUMBRA_RANGE: (f64, f64) = (0.5, 1000.0);
+
+impl EffectReaches {
+    /// Checks an AO or shadow reach (`what` names it: the JSON key or the option).
+    pub fn check_reach(what: &str, v: f64) -> Result<f64> {
+        if v.is_finite() && (MIN_REACH_UNITS..=MAX_REACH_UNITS).contains(&v) {
+            return Ok(v);
+        }
+        Err(Error::Scene(format!(
+            "{what} {v} must be a number of scene units (the median largest radius) in \
+             {MIN_REACH_UNITS}..={MAX_REACH_UNITS}"
+        )))
+    }
+
+    /// Checks a penumbra sharpness (`what` names it).
+    pub fn check_penumbra(what: &str, v: f64) -> Result<f64> {
+        let (lo, hi) = PENUMBRA_RANGE;
+        if v.is_finite() && (lo..=hi).contains(&v) {
+            return Ok(v);
+        }
+        Err(Error::Scene(format!(
+            "{what} {v} must be a number in {lo}..={hi}"
+        )))
+    }
+}
+
 impl EffectParams {
     /// The parameters for a scene whose unit is `unit` (median largest radius), lit from
-    /// `light` (any length > 0).
+    /// `light` (any length > 0), with the default reaches.
     pub fn new(unit: f64, light: DVec3) -> Self {
+        Self::with_reaches(unit, light, EffectReaches::default())
+    }
+
+    /// The same with `reaches`.
+    pub fn with_reaches(unit: f64, light: DVec3, reaches: EffectReaches) -> Self {
         EffectParams {
             light: light.normalize(),
-            ao_reach: AO_REACH_UNITS * unit,
-            shadow_reach: SHADOW_REACH_UNITS * unit,
-            penumbra: PENUMBRA,
+            ao_reach: reaches.ao * unit,
+            shadow_reach: reaches.shadow * unit,
+            penumbra: reaches.penumbra,
         }
     }
 
@@ -263,6 +323,32 @@ pub fn ellipsoid_distance(y: DVec3, r: DVec3) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reaches_are_checked_and_scale_with_the_unit() {
+        let r = EffectReaches {
+            ao: 2.0,
+            shadow: 0.5,
+            penumbra: 3.0,
+        };
+        let p = EffectParams::with_reaches(0.25, DVec3::new(0.0, 2.0, 0.0), r);
+        assert_eq!((p.ao_reach, p.shadow_reach, p.penumbra), (0.5, 0.125, 3.0));
+        assert_eq!(p.light, DVec3::Y);
+        assert_eq!(
+            EffectParams::new(0.25, DVec3::Y),
+            EffectParams::with_reaches(0.25, DVec3::Y, EffectReaches::default())
+        );
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 16.5, 1e300] {
+            let e = EffectReaches::check_reach("ao_reach", bad).unwrap_err();
+            assert!(e.to_string().contains("ao_reach"), "{e}");
+        }
+        for bad in [0.0, 0.4, f64::NAN, -8.0, 1e4] {
+            let e = EffectReaches::check_penumbra("--penumbra", bad).unwrap_err();
+            assert!(e.to_string().contains("--penumbra"), "{e}");
+        }
+        assert_eq!(EffectReaches::check_reach("x", 16.0).unwrap(), 16.0);
+        assert_eq!(EffectReaches::check_penumbra("x", 0.5).unwrap(), 0.5);
+    }
 
     #[test]
     fn parses_lists_and_rejects_the_rest() {

@@ -41,6 +41,10 @@ struct SceneFile {
     size: Option<[u32; 2]>,
     /// Direction towards the directional light of `--effects shadows` (world).
     light: Option<[f64; 3]>,
+    /// The effects' reaches in scene units and the penumbra sharpness (README, "Effects").
+    ao_reach: Option<f64>,
+    shadow_reach: Option<f64>,
+    penumbra: Option<f64>,
     glyphs: Vec<GlyphFile>,
 }
 
@@ -134,6 +138,8 @@ pub struct Scene {
     /// Unit direction towards the light of `--effects shadows` (world); `None`: over the
     /// default camera's left shoulder ([`effects::default_light`]).
     pub light: Option<DVec3>,
+    /// The effects' reaches (in units of the median largest radius) and penumbra sharpness.
+    pub reaches: effects::EffectReaches,
 }
 
 impl Scene {
@@ -308,6 +314,18 @@ impl Scene {
             .light
             .map(|l| effects::check_light("light", l))
             .transpose()?;
+        let defaults = effects::EffectReaches::default();
+        let reaches = effects::EffectReaches {
+            ao: file.ao_reach.map_or(Ok(defaults.ao), |v| {
+                effects::EffectReaches::check_reach("ao_reach", v)
+            })?,
+            shadow: file.shadow_reach.map_or(Ok(defaults.shadow), |v| {
+                effects::EffectReaches::check_reach("shadow_reach", v)
+            })?,
+            penumbra: file.penumbra.map_or(Ok(defaults.penumbra), |v| {
+                effects::EffectReaches::check_penumbra("penumbra", v)
+            })?,
+        };
         let mut scene = Scene {
             camera,
             background,
@@ -317,6 +335,7 @@ impl Scene {
             cones,
             fields,
             light,
+            reaches,
         };
         if scene.ellipsoid_count() > MAX_GENERATED_GLYPHS {
             return Err(Error::Scene(format!(
@@ -394,6 +413,7 @@ impl Scene {
             cones: Vec::new(),
             fields: Vec::new(),
             light: None,
+            reaches: effects::EffectReaches::default(),
         }
     }
 
@@ -491,8 +511,8 @@ impl Scene {
         }
     }
 
-    /// The effects' parameters (README, "Effects"): reaches in units of the median largest
-    /// radius of the ellipsoids, the scene's light or the default one of the camera as it is
+    /// The effects' parameters (README, "Effects"): the scene's reaches in units of the
+    /// median largest radius of the ellipsoids, the scene's light or the default one of the camera as it is
     /// now (fixed in the world from then on).
     pub fn effect_params(&self) -> effects::EffectParams {
         let unit = effects::median(self.ellipsoids().map(|e| e.radii.max_element()).collect())
@@ -501,7 +521,7 @@ impl Scene {
             let (f, r, u) = self.camera_or_default().basis();
             effects::default_light(f, r, u)
         });
-        effects::EffectParams::new(unit, light)
+        effects::EffectParams::with_reaches(unit, light, self.reaches)
     }
 
     /// The scene's camera, or one on +z looking at the centre that frames the bounding sphere.
