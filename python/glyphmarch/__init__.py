@@ -218,6 +218,9 @@ def render(
     labels: bool = False,
     effects: Optional[str] = None,
     light: Optional[Tuple[float, float, float]] = None,
+    ao_reach: Optional[float] = None,
+    shadow_reach: Optional[float] = None,
+    penumbra: Optional[float] = None,
     encoding: str = "linear",
     device: Optional[str] = None,
 ) -> np.ndarray:
@@ -311,6 +314,11 @@ def render(
     light : (float, float, float), optional
         The direction towards the shadows' light, world coordinates (``--light``; default over
         the camera's left shoulder).
+    ao_reach, shadow_reach : float, optional
+        The effects' reaches in scene units (the median largest glyph radius), 0.01 to 16;
+        defaults 1 and 4 (``--ao-reach``, ``--shadow-reach``).
+    penumbra : float, optional
+        The shadows' sharpness, 0.5 to 1000, default 8 (``--penumbra``).
     encoding : {"linear", "srgb"}
         ``"linear"``: the rendered values (the command line's PNG, what tests measure);
         ``"srgb"``: sRGB-encoded for display (``--encoding srgb``).
@@ -374,6 +382,9 @@ def render(
         device,
         effects,
         None if light is None else tuple(float(x) for x in light),
+        None if ao_reach is None else float(ao_reach),
+        None if shadow_reach is None else float(shadow_reach),
+        None if penumbra is None else float(penumbra),
     )
     _warn(messages)
     return image

@@ -3,7 +3,7 @@
 
 use glam::DVec3;
 use glyphmarch::render::Culling;
-use glyphmarch::scene::effects::{check_light, Effects};
+use glyphmarch::scene::effects::{check_light, EffectReaches, Effects};
 use glyphmarch::scene::info::SceneInfo;
 use glyphmarch::scene::view::VIEW_FOV_DEG;
 use glyphmarch::scene::{AnatomicalView, Camera, Projection, DEFAULT_SIZE};
@@ -23,7 +23,7 @@ type CameraArgs = ([f64; 3], [f64; 3], [f64; 3], f64);
 /// Renders a tensor field held in numpy arrays; see `glyphmarch.render`. Returns the (H, W, 3)
 /// uint8 image and the field's warnings.
 #[pyfunction]
-#[pyo3(signature = (field, method, size, view, radiological, camera, projection, background, cull, labels, encoding, device, effects=None, light=None))]
+#[pyo3(signature = (field, method, size, view, radiological, camera, projection, background, cull, labels, encoding, device, effects=None, light=None, ao_reach=None, shadow_reach=None, penumbra=None))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn render<'py>(
     py: Python<'py>,
@@ -41,6 +41,9 @@ pub(crate) fn render<'py>(
     device: Option<String>,
     effects: Option<String>,
     light: Option<[f64; 3]>,
+    ao_reach: Option<f64>,
+    shadow_reach: Option<f64>,
+    penumbra: Option<f64>,
 ) -> PyResult<(Bound<'py, PyArrayDyn<u8>>, Vec<String>)> {
     // The arguments first, in the command line's order, before any data is looked at.
     let method: Method = method.parse().map_err(|e| engine_error(py, e))?;
@@ -51,6 +54,14 @@ pub(crate) fn render<'py>(
     let light = light
         .map(|l| check_light("light", l))
         .transpose()
+        .map_err(|e| engine_error(py, e))?;
+    let checked = |v: Option<f64>, check: fn(&str, f64) -> glyphmarch::Result<f64>, what| {
+        v.map(|v| check(what, v)).transpose()
+    };
+    let reach = |v, what| checked(v, EffectReaches::check_reach, what);
+    let ao_reach = reach(ao_reach, "ao_reach").map_err(|e| engine_error(py, e))?;
+    let shadow_reach = reach(shadow_reach, "shadow_reach").map_err(|e| engine_error(py, e))?;
+    let penumbra = checked(penumbra, EffectReaches::check_penumbra, "penumbra")
         .map_err(|e| engine_error(py, e))?;
     let culling = Culling::parse(&cull).ok_or_else(|| {
         input_error(
@@ -140,6 +151,10 @@ pub(crate) fn render<'py>(
         if light.is_some() {
             scene.light = light;
         }
+        let r = &mut scene.reaches;
+        r.ao = ao_reach.unwrap_or(r.ao);
+        r.shadow = shadow_reach.unwrap_or(r.shadow);
+        r.penumbra = penumbra.unwrap_or(r.penumbra);
         let warnings: Vec<String> = scene.warnings().map(str::to_string).collect();
         let ctx = context(device.as_deref())?;
         let image = validated(&ctx, || {

@@ -93,6 +93,16 @@ def test_effects_match_the_cli(synthetic, cli):
     assert_same_image(image, png, size)
     plain = glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size)
     assert (plain != image).any()
+    reached = glyphmarch.render(
+        a["evals"], a["evecs"], AFFINE, size=size, effects="ao,shadows", light=(0, 1, 0.5),
+        ao_reach=3, shadow_reach=2, penumbra=2.5,
+    )
+    png = d / "cli-reaches.png"
+    cli("render", "--evals", f["evals"], "--evecs", f["evecs"], "--size", "90x90",
+        "--effects", "ao,shadows", "--light", "0,1,0.5", "--ao-reach", "3",
+        "--shadow-reach", "2", "--penumbra", "2.5", "--out", png)
+    assert_same_image(reached, png, size)
+    assert (reached != image).any()
     smooth = glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="aa")
     png = d / "cli-aa.png"
     cli("render", "--evals", f["evals"], "--evecs", f["evecs"], "--size", "90x90",
@@ -106,6 +116,11 @@ def test_effects_match_the_cli(synthetic, cli):
                           method="poly100")
     with pytest.raises(glyphmarch.InputError, match="unknown effect"):
         glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="fog")
+    with pytest.raises(glyphmarch.InputError, match="ao_reach 0"):
+        glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="ao", ao_reach=0)
+    with pytest.raises(glyphmarch.InputError, match="penumbra"):
+        glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="shadows",
+                          penumbra=float("nan"))
     with pytest.raises(glyphmarch.InputError, match="non-zero"):
         glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="shadows",
                           light=(0, 0, 0))
