@@ -224,8 +224,9 @@ fn bench_with_the_orthographic_camera() {
 }
 
 /// `--effects` draws each method with the effects; given twice, with and without them in the
-/// same run, one cell each (`sdf@ao+shadows` beside `sdf`), said in summary.json and table.md;
-/// a run without says "none" and nothing.
+/// same run, one cell each (`sdf@ao+shadows` beside `sdf`), said in summary.json and table.md
+/// with the reaches, penumbra and light the maps were built with; a run without says "none" and
+/// nothing.
 #[test]
 fn bench_with_effects() {
     let run = |name: &str, extra: &[&str]| tiny_bench(name, "sdf,analytic", extra);
@@ -245,9 +246,25 @@ fn bench_with_effects() {
     };
     let (both, table) = run(
         "bench-effects",
-        &["--effects", "none", "--effects", "ao,shadows"],
+        &[
+            "--effects",
+            "none",
+            "--effects",
+            "ao,shadows",
+            "--ao-reach",
+            "2",
+            "--penumbra",
+            "3",
+            "--light",
+            "0,2,0",
+        ],
     );
     assert_eq!(both["effects"], "none; ao,shadows");
+    assert_eq!(
+        both["effect_reaches"],
+        serde_json::json!({"ao": 2.0, "shadow": 4.0, "penumbra": 3.0})
+    );
+    assert_eq!(both["light"], serde_json::json!([0.0, 1.0, 0.0]));
     assert!(table.contains("effects: none; ao,shadows"), "{table}");
     assert!(table.contains("sdf@ao+shadows"), "{table}");
     let cells = names(&both);
@@ -272,6 +289,7 @@ fn bench_with_effects() {
     assert!(covered[0] > 0 && covered[0] == covered[1], "{covered:?}");
     let (without, table) = run("bench-no-effects", &[]);
     assert_eq!(without["effects"], "none");
+    assert!(without.get("effect_reaches").is_none() && without.get("light").is_none());
     assert!(!table.contains("effects"), "{table}");
     assert_eq!(names(&without)[0].1, "none");
     let failing = binary::bin()

@@ -296,6 +296,15 @@ pub struct BenchSummary {
     /// ("none" in summaries written before effects existed).
     #[serde(default = "no_effects")]
     pub effects: String,
+    /// With ambient occlusion or shadows in the run: the reaches (units ℓ) and the penumbra
+    /// the maps were built with; absent otherwise and in files written before they were
+    /// options (then the defaults 1, 4, 8).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub effect_reaches: Option<EffectReaches>,
+    /// With ambient occlusion or shadows in the run and a light asked for (`--light`, the
+    /// scene's `light`): its unit world direction; absent: each scene's default light.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub light: Option<[f64; 3]>,
     /// The user scene's label, or the generated grid's description.
     pub scene: String,
     /// One per (count, method), counts outer, methods in the given order.
@@ -713,6 +722,7 @@ fn bench_summary(
     frames_in_flight: usize,
     cells: Vec<CellResult>,
 ) -> BenchSummary {
+    let maps = config.effect_settings().iter().any(|e| e.maps());
     BenchSummary {
         tool: format!("glyphmarch {}", env!("CARGO_PKG_VERSION")),
         device: ctx.info.clone(),
@@ -744,6 +754,16 @@ fn bench_summary(
             .map(|e| e.to_string())
             .collect::<Vec<_>>()
             .join("; "),
+        effect_reaches: maps.then(|| match &config.scene {
+            Some((_, s)) => s.reaches,
+            None => config.reaches,
+        }),
+        light: match &config.scene {
+            Some((_, s)) => s.light,
+            None => config.light,
+        }
+        .filter(|_| maps)
+        .map(|l| l.normalize().to_array()),
         scene: match &config.scene {
             Some((label, _)) => label.clone(),
             None => format!("tensor_grid seed {} spacing 1 scale 0.9", config.seed),

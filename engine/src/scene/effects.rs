@@ -208,7 +208,7 @@ pub const PENUMBRA: f64 = 8.0;
 /// How far the effects look and how soft the shadows are, a scene's choice (scene JSON
 /// `"ao_reach"`, `"shadow_reach"`, `"penumbra"`; `--ao-reach`, `--shadow-reach`,
 /// `--penumbra`): the reaches D and T in scene units ℓ, the penumbra sharpness k.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EffectReaches {
     /// AO reach D in units ℓ.
     pub ao: f64,
