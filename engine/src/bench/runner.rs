@@ -754,7 +754,7 @@ fn bench_summary(
             .map(|e| e.to_string())
             .collect::<Vec<_>>()
             .join("; "),
-        effect_reaches: maps.then(|| match &config.scene {
+        effect_reaches: maps.then_some(match &config.scene {
             Some((_, s)) => s.reaches,
             None => config.reaches,
         }),
