@@ -55,13 +55,9 @@ pub(crate) fn render<'py>(
         .map(|l| check_light("light", l))
         .transpose()
         .map_err(|e| engine_error(py, e))?;
-    let checked = |v: Option<f64>, check: fn(&str, f64) -> glyphmarch::Result<f64>, what| {
-        v.map(|v| check(what, v)).transpose()
-    };
-    let reach = |v, what| checked(v, EffectReaches::check_reach, what);
-    let ao_reach = reach(ao_reach, "ao_reach").map_err(|e| engine_error(py, e))?;
-    let shadow_reach = reach(shadow_reach, "shadow_reach").map_err(|e| engine_error(py, e))?;
-    let penumbra = checked(penumbra, EffectReaches::check_penumbra, "penumbra")
+    let reaches = [ao_reach, shadow_reach, penumbra];
+    EffectReaches::default()
+        .checked_over(reaches, ["ao_reach", "shadow_reach", "penumbra"])
         .map_err(|e| engine_error(py, e))?;
     let culling = Culling::parse(&cull).ok_or_else(|| {
         input_error(
@@ -151,10 +147,7 @@ pub(crate) fn render<'py>(
         if light.is_some() {
             scene.light = light;
         }
-        let r = &mut scene.reaches;
-        r.ao = ao_reach.unwrap_or(r.ao);
-        r.shadow = shadow_reach.unwrap_or(r.shadow);
-        r.penumbra = penumbra.unwrap_or(r.penumbra);
+        scene.reaches = scene.reaches.overridden(reaches);
         let warnings: Vec<String> = scene.warnings().map(str::to_string).collect();
         let ctx = context(device.as_deref())?;
         let image = validated(&ctx, || {

@@ -257,17 +257,8 @@ pub struct EffectsArgs {
     /// scene's `light`, else over the initial camera's left shoulder).
     #[arg(long, value_parser = parse_light, allow_hyphen_values = true)]
     pub light: Option<glam::DVec3>,
-    /// AO reach D of --effects ao, in scene units (the median largest glyph radius; default
-    /// 1; README, "Effects"): how far around a surface point neighbours occlude it.
-    #[arg(long, value_parser = parse_ao_reach)]
-    pub ao_reach: Option<f64>,
-    /// Shadow reach T of --effects shadows, in scene units (default 4): how far towards the
-    /// light a glyph can shadow another.
-    #[arg(long, value_parser = parse_shadow_reach)]
-    pub shadow_reach: Option<f64>,
-    /// Penumbra sharpness k of --effects shadows (default 8; larger: sharper edges).
-    #[arg(long, value_parser = parse_penumbra)]
-    pub penumbra: Option<f64>,
+    #[command(flatten)]
+    pub reaches: ReachArgs,
 }
 
 impl EffectsArgs {
@@ -281,51 +272,50 @@ impl EffectsArgs {
         if let Some(l) = self.light {
             scene.light = Some(l);
         }
-        scene.reaches = reaches_over(
-            scene.reaches,
-            self.ao_reach,
-            self.shadow_reach,
-            self.penumbra,
-        );
+        scene.reaches = scene.reaches.overridden(self.reaches.given());
     }
 }
 
-/// `base` with the reaches and penumbra given on the command line.
-pub fn reaches_over(
-    base: EffectReaches,
-    ao: Option<f64>,
-    shadow: Option<f64>,
-    penumbra: Option<f64>,
-) -> EffectReaches {
-    EffectReaches {
-        ao: ao.unwrap_or(base.ao),
-        shadow: shadow.unwrap_or(base.shadow),
-        penumbra: penumbra.unwrap_or(base.penumbra),
+/// `--ao-reach`, `--shadow-reach`, `--penumbra`, shared by `render`, `view`, `accuracy` and
+/// `bench` (README, "Effects").
+#[derive(Args, Clone, Default)]
+pub struct ReachArgs {
+    /// AO reach D of --effects ao, in scene units (the median largest glyph radius; default
+    /// 1; README, "Effects"): how far around a surface point neighbours occlude it.
+    #[arg(long, value_parser = parse_ao_reach)]
+    pub ao_reach: Option<f64>,
+    /// Shadow reach T of --effects shadows, in scene units (default 4): how far towards the
+    /// light a glyph can shadow another.
+    #[arg(long, value_parser = parse_shadow_reach)]
+    pub shadow_reach: Option<f64>,
+    /// Penumbra sharpness k of --effects shadows (default 8; larger: sharper edges).
+    #[arg(long, value_parser = parse_penumbra)]
+    pub penumbra: Option<f64>,
+}
+
+impl ReachArgs {
+    /// The AO reach, shadow reach and penumbra given ([`EffectReaches::overridden`]'s order).
+    pub fn given(&self) -> [Option<f64>; 3] {
+        [self.ao_reach, self.shadow_reach, self.penumbra]
     }
+}
+
+fn number(s: &str) -> Result<f64, String> {
+    s.trim()
+        .parse()
+        .map_err(|_| format!("{s:?}: give a number"))
 }
 
 fn parse_ao_reach(s: &str) -> Result<f64, String> {
-    let v: f64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("{s:?}: give a number"))?;
-    EffectReaches::check_reach("--ao-reach", v).map_err(|e| e.to_string())
+    EffectReaches::check_reach("--ao-reach", number(s)?).map_err(|e| e.to_string())
 }
 
 fn parse_shadow_reach(s: &str) -> Result<f64, String> {
-    let v: f64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("{s:?}: give a number"))?;
-    EffectReaches::check_reach("--shadow-reach", v).map_err(|e| e.to_string())
+    EffectReaches::check_reach("--shadow-reach", number(s)?).map_err(|e| e.to_string())
 }
 
 fn parse_penumbra(s: &str) -> Result<f64, String> {
-    let v: f64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("{s:?}: give a number"))?;
-    EffectReaches::check_penumbra("--penumbra", v).map_err(|e| e.to_string())
+    EffectReaches::check_penumbra("--penumbra", number(s)?).map_err(|e| e.to_string())
 }
 
 fn parse_effects(s: &str) -> Result<glyphmarch::scene::effects::Effects, String> {
@@ -617,15 +607,8 @@ pub struct BenchArgs {
     /// The direction towards the light of the shadows, world X,Y,Z (see `render`).
     #[arg(long, value_parser = parse_light, allow_hyphen_values = true)]
     pub light: Option<glam::DVec3>,
-    /// AO reach D of the effects, scene units (see `render`; default 1).
-    #[arg(long, value_parser = parse_ao_reach)]
-    pub ao_reach: Option<f64>,
-    /// Shadow reach T, scene units (see `render`; default 4).
-    #[arg(long, value_parser = parse_shadow_reach)]
-    pub shadow_reach: Option<f64>,
-    /// Penumbra sharpness k (see `render`; default 8).
-    #[arg(long, value_parser = parse_penumbra)]
-    pub penumbra: Option<f64>,
+    #[command(flatten)]
+    pub reaches: ReachArgs,
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -704,9 +687,9 @@ impl BenchArgs {
         }
         // Only when given, as the light.
         for (flag, v) in [
-            ("--ao-reach", self.ao_reach),
-            ("--shadow-reach", self.shadow_reach),
-            ("--penumbra", self.penumbra),
+            ("--ao-reach", self.reaches.ao_reach),
+            ("--shadow-reach", self.reaches.shadow_reach),
+            ("--penumbra", self.reaches.penumbra),
         ] {
             if let Some(v) = v {
                 a.extend([flag.into(), v.to_string()]);

@@ -287,8 +287,7 @@ fn bench_config(a: &BenchArgs) -> Result<BenchConfig, Error> {
             if a.light.is_some() {
                 scene.light = a.light;
             }
-            scene.reaches =
-                args::reaches_over(scene.reaches, a.ao_reach, a.shadow_reach, a.penumbra);
+            scene.reaches = scene.reaches.overridden(a.reaches.given());
             Some((name.display().to_string(), scene))
         }
         None => None,
@@ -308,12 +307,7 @@ fn bench_config(a: &BenchArgs) -> Result<BenchConfig, Error> {
         projection: a.projection,
         effects: a.effects.clone(),
         light: a.light,
-        reaches: args::reaches_over(
-            glyphmarch::scene::effects::EffectReaches::default(),
-            a.ao_reach,
-            a.shadow_reach,
-            a.penumbra,
-        ),
+        reaches: glyphmarch::scene::effects::EffectReaches::default().overridden(a.reaches.given()),
         ..Default::default()
     })
 }

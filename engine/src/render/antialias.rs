@@ -32,7 +32,6 @@ use gpu_allocator::MemoryLocation;
 
 use super::effect_maps::EffectMaps;
 use super::instances::InstanceBuffer;
-use super::target::RenderTarget;
 use crate::error::{Error, Result};
 use crate::scene::camera::Projection;
 use crate::scene::effects::Effects;
@@ -133,9 +132,14 @@ fn pixels(size: (u32, u32)) -> u64 {
     size.0 as u64 * size.1 as u64
 }
 
-/// The per-pixel buffers: the visibility words (8 bytes per pixel) and the silhouette list
-/// (its 16-byte header, then room for every pixel: 4 bytes each).
-fn buffers(ctx: &Arc<Context>, size: (u32, u32)) -> Result<(Buffer, Buffer)> {
+/// The per-pixel buffers: the visibility words (8 bytes per pixel), the silhouette list (its
+/// 16-byte header, then room for every pixel: 4 bytes each) and, for a scene with an
+/// `underlay`, the colours behind the glyphs (4 bytes per pixel).
+fn buffers(
+    ctx: &Arc<Context>,
+    size: (u32, u32),
+    underlay: bool,
+) -> Result<(Buffer, Buffer, Option<Buffer>)> {
     use vk::BufferUsageFlags as U;
     let usage = U::STORAGE_BUFFER | U::SHADER_DEVICE_ADDRESS | U::TRANSFER_DST;
     let visibility = Buffer::new(
@@ -152,23 +156,18 @@ fn buffers(ctx: &Arc<Context>, size: (u32, u32)) -> Result<(Buffer, Buffer)> {
         usage | U::INDIRECT_BUFFER,
         MemoryLocation::GpuOnly,
     )?;
-    Ok((visibility, silhouettes))
-}
-
-/// The colours behind the glyphs, for a scene with an underlay.
-fn behind_buffer(ctx: &Arc<Context>, size: (u32, u32), underlay: bool) -> Result<Option<Buffer>> {
-    if !underlay {
-        return Ok(None);
-    }
-    use vk::BufferUsageFlags as U;
-    Buffer::new(
-        ctx,
-        "antialiasing colours behind the glyphs",
-        pixels(size) * 4,
-        U::STORAGE_BUFFER | U::SHADER_DEVICE_ADDRESS | U::TRANSFER_DST,
-        MemoryLocation::GpuOnly,
-    )
-    .map(Some)
+    let behind = underlay
+        .then(|| {
+            Buffer::new(
+                ctx,
+                "antialiasing colours behind the glyphs",
+                pixels(size) * 4,
+                usage,
+                MemoryLocation::GpuOnly,
+            )
+        })
+        .transpose()?;
+    Ok((visibility, silhouettes, behind))
 }
 
 impl AntialiasPass {
@@ -189,7 +188,7 @@ impl AntialiasPass {
                 ctx.info.name
             )));
         }
-        let (visibility, silhouettes) = buffers(ctx, size)?;
+        let (visibility, silhouettes, behind) = buffers(ctx, size, underlay)?;
         let classify = Pipeline::compute(
             ctx,
             "antialiasing classify",
@@ -202,7 +201,7 @@ impl AntialiasPass {
         Ok(AntialiasPass {
             visibility,
             silhouettes,
-            behind: behind_buffer(ctx, size, underlay)?,
+            behind,
             target: StorageImageSet::new(ctx, "antialiasing colour target", color)?,
             size,
             classify,
@@ -244,8 +243,8 @@ impl AntialiasPass {
     /// done with the old one).
     pub fn resize(&mut self, ctx: &Arc<Context>, size: (u32, u32), color: &Image) -> Result<()> {
         if size != self.size {
-            (self.visibility, self.silhouettes) = buffers(ctx, size)?;
-            self.behind = behind_buffer(ctx, size, self.behind.is_some())?;
+            (self.visibility, self.silhouettes, self.behind) =
+                buffers(ctx, size, self.behind.is_some())?;
             self.size = size;
         }
         self.target.point_at(color);
@@ -259,17 +258,11 @@ impl AntialiasPass {
             .collect()
     }
 
-    /// Copies what `target` shows so far (the underlay, before any glyph) into the colours
-    /// behind the glyphs, between renderings; nothing for a scene without an underlay.
-    pub fn record_behind(&self, enc: &mut Encoder<'_>, target: &RenderTarget) {
-        if let Some(behind) = &self.behind {
-            target.copy_color(enc, behind);
-        }
-    }
-
-    /// Whether the scene has colours behind its glyphs other than the background.
-    pub fn has_behind(&self) -> bool {
-        self.behind.is_some()
+    /// Where the target's colours behind the glyphs go (`RenderTarget::copy_color` once the
+    /// underlay is drawn), for a scene with an underlay; `None`: the background colour is
+    /// behind every glyph.
+    pub fn behind(&self) -> Option<&Buffer> {
+        self.behind.as_ref()
     }
 
     /// Device address of the visibility words (the glyph pass's `aa_vis`).

@@ -614,10 +614,10 @@ impl Renderer {
             // rendering of its own, then compute, then rendering again.
             aa.record_clear(&mut enc);
             let mut pass = self.begin_pass(&mut enc, &frame);
-            if aa.has_behind() {
+            if let Some(behind) = aa.behind() {
                 // The underlay as drawn, for the samples that hit no glyph.
                 drop(pass);
-                aa.record_behind(&mut enc, &self.target);
+                self.target.copy_color(&mut enc, behind);
                 pass = self.target.resume(&mut enc);
             }
             self.record_ellipsoids(&mut pass, method, camera, &frame, splat);

@@ -394,38 +394,17 @@ impl RenderTarget {
     /// and `resume`: the base of the occlusion culler's depth pyramid.
     pub fn copy_depth(&self, enc: &mut Encoder<'_>, buffer: &Buffer) {
         use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
-        let tests = S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS;
-        let depth = |from, to, src, dst| {
-            ImageTransition::new(
-                self.depth.raw,
-                vk::ImageAspectFlags::DEPTH,
-                (from, to),
-                src,
-                dst,
-            )
-        };
-        enc.transition_images(&[depth(
+        copy_attachment(
+            enc,
+            (&self.depth, vk::ImageAspectFlags::DEPTH),
             vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
-            vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-            (tests, A::DEPTH_STENCIL_ATTACHMENT_WRITE),
-            (S::COPY, A::TRANSFER_READ),
-        )]);
-        enc.copy_image_to_buffer(
-            self.depth.in_layout(
-                vk::ImageAspectFlags::DEPTH,
-                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+            S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
+            (
+                A::DEPTH_STENCIL_ATTACHMENT_WRITE,
+                A::DEPTH_STENCIL_ATTACHMENT_READ,
             ),
             buffer,
         );
-        enc.transition_images(&[depth(
-            vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-            vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
-            (S::COPY, A::empty()),
-            (
-                tests,
-                A::DEPTH_STENCIL_ATTACHMENT_READ | A::DEPTH_STENCIL_ATTACHMENT_WRITE,
-            ),
-        )]);
     }
 
     /// Copies the colour drawn so far into `buffer` (RGBA8 per pixel, row-major) between a
@@ -433,37 +412,14 @@ impl RenderTarget {
     /// slice underlay). The copy's writes are made visible to compute shaders' reads.
     pub fn copy_color(&self, enc: &mut Encoder<'_>, buffer: &Buffer) {
         use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
-        let color = |from, to, src, dst| {
-            ImageTransition::new(
-                self.color.raw,
-                vk::ImageAspectFlags::COLOR,
-                (from, to),
-                src,
-                dst,
-            )
-        };
-        enc.transition_images(&[color(
+        copy_attachment(
+            enc,
+            (&self.color, vk::ImageAspectFlags::COLOR),
             vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
-            vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-            (S::COLOR_ATTACHMENT_OUTPUT, A::COLOR_ATTACHMENT_WRITE),
-            (S::COPY, A::TRANSFER_READ),
-        )]);
-        enc.copy_image_to_buffer(
-            self.color.in_layout(
-                vk::ImageAspectFlags::COLOR,
-                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-            ),
+            S::COLOR_ATTACHMENT_OUTPUT,
+            (A::COLOR_ATTACHMENT_WRITE, A::COLOR_ATTACHMENT_READ),
             buffer,
         );
-        enc.transition_images(&[color(
-            vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-            vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
-            (S::COPY, A::empty()),
-            (
-                S::COLOR_ATTACHMENT_OUTPUT,
-                A::COLOR_ATTACHMENT_READ | A::COLOR_ATTACHMENT_WRITE,
-            ),
-        )]);
         enc.memory_barrier(
             (S::COPY, A::TRANSFER_WRITE),
             (S::COMPUTE_SHADER, A::SHADER_STORAGE_READ),
@@ -556,4 +512,31 @@ impl RenderTarget {
             debug,
         })
     }
+}
+
+/// Copies an attachment (`image` with `aspect`, in `layout`, written and read by `stages` with
+/// the (write, read) accesses) into `buffer` between renderings, and returns it to `layout`
+/// for rendering to resume.
+fn copy_attachment(
+    enc: &mut Encoder<'_>,
+    (image, aspect): (&Image, vk::ImageAspectFlags),
+    layout: vk::ImageLayout,
+    stages: vk::PipelineStageFlags2,
+    (write, read): (vk::AccessFlags2, vk::AccessFlags2),
+    buffer: &Buffer,
+) {
+    use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
+    let source = vk::ImageLayout::TRANSFER_SRC_OPTIMAL;
+    let transition = |layouts, src, dst| ImageTransition::new(image.raw, aspect, layouts, src, dst);
+    enc.transition_images(&[transition(
+        (layout, source),
+        (stages, write),
+        (S::COPY, A::TRANSFER_READ),
+    )]);
+    enc.copy_image_to_buffer(image.in_layout(aspect, source), buffer);
+    enc.transition_images(&[transition(
+        (source, layout),
+        (S::COPY, A::empty()),
+        (stages, read | write),
+    )]);
 }

@@ -248,6 +248,27 @@ impl EffectReaches {
         )))
     }
 
+    /// `self` with the AO reach, shadow reach and penumbra that are given in their place.
+    pub fn overridden(self, [ao, shadow, penumbra]: [Option<f64>; 3]) -> Self {
+        EffectReaches {
+            ao: ao.unwrap_or(self.ao),
+            shadow: shadow.unwrap_or(self.shadow),
+            penumbra: penumbra.unwrap_or(self.penumbra),
+        }
+    }
+
+    /// [`EffectReaches::overridden`], each given value checked first ([`Self::check_reach`],
+    /// [`Self::check_penumbra`]; `names`: what the caller calls them, for the errors).
+    pub fn checked_over(self, given: [Option<f64>; 3], names: [&str; 3]) -> Result<Self> {
+        let [ao, shadow, penumbra] = given;
+        ao.map(|v| Self::check_reach(names[0], v)).transpose()?;
+        shadow.map(|v| Self::check_reach(names[1], v)).transpose()?;
+        penumbra
+            .map(|v| Self::check_penumbra(names[2], v))
+            .transpose()?;
+        Ok(self.overridden(given))
+    }
+
     /// Checks a penumbra sharpness (`what` names it).
     pub fn check_penumbra(what: &str, v: f64) -> Result<f64> {
         let (lo, hi) = PENUMBRA_RANGE;

@@ -314,18 +314,10 @@ impl Scene {
             .light
             .map(|l| effects::check_light("light", l))
             .transpose()?;
-        let defaults = effects::EffectReaches::default();
-        let reaches = effects::EffectReaches {
-            ao: file.ao_reach.map_or(Ok(defaults.ao), |v| {
-                effects::EffectReaches::check_reach("ao_reach", v)
-            })?,
-            shadow: file.shadow_reach.map_or(Ok(defaults.shadow), |v| {
-                effects::EffectReaches::check_reach("shadow_reach", v)
-            })?,
-            penumbra: file.penumbra.map_or(Ok(defaults.penumbra), |v| {
-                effects::EffectReaches::check_penumbra("penumbra", v)
-            })?,
-        };
+        let reaches = effects::EffectReaches::default().checked_over(
+            [file.ao_reach, file.shadow_reach, file.penumbra],
+            ["ao_reach", "shadow_reach", "penumbra"],
+        )?;
         let mut scene = Scene {
             camera,
             background,
