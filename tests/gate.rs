@@ -99,16 +99,18 @@ fn stored_baselines_counters_and_a_known_slowdown() {
         assert_eq!(c["ratio_median"], 1.0, "{c}");
     }
 
-    // A known slowdown: the baseline's sdf timings are the boxes' of the same run (boxes draw
-    // the same proxies without marching). Measured here ~3× faster than sdf; tolerance 15 %.
+    // A known slowdown: the baseline's sdf timings are this run's divided by 3 (every
+    // statistic), so the run is 3× slower than it; tolerance 15 %. Made from the run itself,
+    // not from another method's timings, so no machine speed or load can change the verdict.
     let mut v = summary.clone();
-    let boxes_gpu = cell(&mut v, "boxes")["gpu_ms"].clone();
-    let sdf_p50 = cell(&mut v, "sdf")["gpu_ms"]["p50"].as_f64().unwrap();
-    assert!(
-        sdf_p50 > 1.5 * boxes_gpu["p50"].as_f64().unwrap(),
-        "sdf ({sdf_p50} ms) should cost well over the bare boxes ({boxes_gpu})"
-    );
-    cell(&mut v, "sdf")["gpu_ms"] = boxes_gpu;
+    let third = |x: &serde_json::Value| serde_json::json!(x.as_f64().unwrap() / 3.0);
+    let gpu = &mut cell(&mut v, "sdf")["gpu_ms"];
+    for (_, stat) in gpu.as_object_mut().unwrap().iter_mut() {
+        *stat = match stat.as_array() {
+            Some(bounds) => serde_json::Value::Array(bounds.iter().map(third).collect()),
+            None => third(stat),
+        };
+    }
     let faster = d.join("faster.json");
     write_json(&faster, &v);
     let (code, out, cmp) = compare(&faster, &[&run], &["--tolerance", "15%"]);
