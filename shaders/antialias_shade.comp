@@ -2,7 +2,8 @@
 // Antialiasing, second compute pass (README, "Antialiasing"; engine: render::antialias): each
 // silhouette pixel antialias_classify.comp listed is cast again. AA_SAMPLES rays through it (a
 // Hammersley set) are intersected exactly with every glyph of its 3×3 neighbourhood (ray ∩
-// ellipsoid in its unit-sphere frame, as ellipsoid_analytic.frag), each sample's nearest hit
+// ellipsoid in its unit-sphere frame, as ellipsoid_analytic.frag; with AA_CONES, a scene's
+// cones too: ray ∩ double cone ∩ box), each sample's nearest hit
 // shaded as the glyph pass shades it (with its ambient occlusion and shadows), what is behind
 // the glyphs (the background colour, or the slice underlay as drawn) where none is hit, and
 // the mean written into the colour target. No sorting: each sample finds its own nearest
@@ -25,7 +26,22 @@ layout(local_size_x = 64) in;
 // The colour target (engine: render::target, created with STORAGE usage for antialiasing).
 layout(set = 0, binding = 0, rgba8) uniform writeonly image2D target;
 
-// engine: render::antialias::ShadePush (120 bytes).
+#ifdef AA_CONES
+// One 32-byte cone record (engine: scene::cone::ConeInstance); the rotation words at byte 16.
+struct ConeRecord {
+    vec3 center;
+    float half_size;
+    uint rot_lo;
+    uint rot_hi;
+    float half_angle;
+    uint color;  // RGBA8 unorm
+};
+layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer ConeRecords {
+    ConeRecord c[];
+};
+#endif
+
+// engine: render::antialias::ShadePush (128 bytes: the most every device takes).
 layout(push_constant) uniform Shade {
     vec4 eye_near;    // eye (relative to the scene origin), near-plane distance
     vec4 forward;     // unit view direction; w: width (u32 bits)
@@ -41,6 +57,11 @@ layout(push_constant) uniform Shade {
 #endif
     AaSilhouettes list;
     uint64_t behind;  // AaBehind, 0: the background colour is behind every glyph
+#ifdef AA_CONES
+    ConeRecords cones;  // the scene's cones (ids with AA_CONE set)
+#else
+    uint64_t no_cones;
+#endif
 } frame;
 
 #include "common/shading.glsl"
@@ -86,6 +107,86 @@ Candidate candidate(uint glyph, vec3 origin, vec3 dir, vec3 step_x, vec3 step_y)
     c.glyph = glyph;
     return c;
 }
+
+#ifdef AA_CONES
+// One cone of the neighbourhood, in its own frame (local y: the axis; rotated, not scaled, so
+// distances along the ray are the same parameter as the ellipsoids'): radii holds the box's
+// half size s, cos θ and sin θ.
+Candidate cone_candidate(uint record, vec3 origin, vec3 dir, vec3 step_x, vec3 step_y) {
+    ConeRecord r = frame.cones.c[record];
+    mat3 Rt = transpose(rotation_matrix(unpack_rotation(uvec2(r.rot_lo, r.rot_hi))));
+    Candidate c;
+    c.o = Rt * (origin - r.center);
+    c.d = Rt * dir;
+    vec3 sx = Rt * step_x, sy = Rt * step_y;
+    if (ORTHOGRAPHIC == 1u) {
+        c.ox = sx; c.oy = sy; c.dx = vec3(0.0); c.dy = vec3(0.0);
+    } else {
+        c.ox = vec3(0.0); c.oy = vec3(0.0); c.dx = sx; c.dy = sy;
+    }
+    c.radii = vec3(r.half_size, cos(r.half_angle), sin(r.half_angle));
+    c.color = unpackUnorm4x8(r.color).rgb;
+#ifdef EFFECT_SHADOWS
+    c.light_local = vec4(0.0);
+#endif
+    c.glyph = record | AA_CONE;
+    return c;
+}
+
+// The exact first surface of the double cone {|(x, z)| cos θ ≤ |y| sin θ} ∩ [−s, s]³ along the
+// ray at pixel offset xy, as cone_sdf.frag marches it (accuracy::exact::intersect_cone in
+// f64): the ray's stretch inside the box from the near plane on; its start if that lies in the
+// cone (a cap, or the eye inside), else the first root of the cone's quadric after it. Returns
+// the distance, or -1; n: the unit normal there (cone frame).
+float cone_hit(Candidate c, vec2 xy, out vec3 n) {
+    vec3 o = c.o + xy.x * c.ox + xy.y * c.oy;
+    vec3 d = c.d + xy.x * c.dx + xy.y * c.dy;
+    float hs = c.radii.x;
+    n = vec3(0.0);
+    float t0 = frame.eye_near.w, t1 = 3.4e38;
+    int face = -1;
+    [[unroll]] for (int k = 0; k < 3; ++k) {
+        if (d[k] == 0.0) {
+            if (abs(o[k]) > hs) return -1.0;
+        } else {
+            float a = (-hs - o[k]) / d[k], b = (hs - o[k]) / d[k];
+            if (min(a, b) > t0) {
+                t0 = min(a, b);
+                face = k;
+            }
+            t1 = min(t1, max(a, b));
+        }
+    }
+    if (t0 > t1) return -1.0;
+    // f(p) = cos²θ (x² + z²) − sin²θ y², ≤ 0 inside; along the ray qa t² + qb t + qc.
+    vec3 w = vec3(c.radii.y * c.radii.y, -c.radii.z * c.radii.z, c.radii.y * c.radii.y);
+    vec3 p = o + t0 * d;
+    float t = -1.0;
+    if (dot(w * p, p) <= 0.0) {
+        t = t0;
+        n = face >= 0 ? vec3(equal(ivec3(face), ivec3(0, 1, 2))) * sign(p) : -d;
+    } else {
+        float qa = dot(w * d, d), qb = 2.0 * dot(w * o, d), qc = dot(w * o, o);
+        float disc = qb * qb - 4.0 * qa * qc;
+        if (qa != 0.0 && disc >= 0.0) {
+            // The roots without cancellation: r/qa and qc/r.
+            float r = -0.5 * (qb + (qb >= 0.0 ? 1.0 : -1.0) * sqrt(disc));
+            float ra = r / qa, rb = r != 0.0 ? qc / r : ra;
+            float first = min(ra, rb) > t0 ? min(ra, rb) : max(ra, rb);
+            if (first > t0 && first <= t1) t = first;
+        } else if (qa == 0.0 && qb != 0.0 && -qc / qb > t0 && -qc / qb <= t1) {
+            t = -qc / qb;
+        }
+        if (t < 0.0) return -1.0;
+        p = o + t * d;
+        // The gradient of |(x, z)| cos θ − |y| sin θ.
+        vec2 radial = p.xz / max(length(p.xz), 1e-30) * c.radii.y;
+        n = vec3(radial.x, -(p.y >= 0.0 ? 1.0 : -1.0) * c.radii.z, radial.y);
+    }
+    n = normalize(n);
+    return t;
+}
+#endif
 
 // Distance (in units of the unnormalised direction: the view depth) to the candidate's
 // surface along the ray at pixel offset xy, or -1: the entry, or from inside the exit, past
@@ -173,7 +274,24 @@ void shade_pixel(uint pixel, uvec2 size) {
     while (firsts != 0u) {
         int k = findLSB(firsts);
         firsts &= firsts - 1u;
-        Candidate c = candidate(ids[k] - 1u, origin, dir, step_x, step_y);
+        uint id = ids[k] - 1u;
+#ifdef AA_CONES
+        if ((id & AA_CONE) != 0u) {
+            Candidate c = cone_candidate(id & ~AA_CONE, origin, dir, step_x, step_y);
+            [[unroll]] for (uint i = 0u; i < AA_SAMPLES; ++i) {
+                vec2 xy = sample_offset(i);
+                vec3 n;
+                float s = cone_hit(c, xy, n);
+                if (s >= 0.0 && s < best[i]) {
+                    best[i] = s;
+                    // Cones are shaded without the map effects (cone_sdf.frag).
+                    color[i] = shade(c.color, n, -normalize(c.d + xy.x * c.dx + xy.y * c.dy));
+                }
+            }
+            continue;
+        }
+#endif
+        Candidate c = candidate(id, origin, dir, step_x, step_y);
         [[unroll]] for (uint i = 0u; i < AA_SAMPLES; ++i) {
             vec2 xy = sample_offset(i);
             vec3 q;

@@ -22,6 +22,10 @@ layout(location = 5) flat out uint v_inside;
 layout(location = 6) flat out mat3 v_to_world;
 #endif
 layout(location = 9) flat out vec2 v_cone;  // cos θ, sin θ
+#ifdef GLYPH_INDEX
+// Antialiasing's id of the cone (common/antialias.glsl): its record index with AA_CONE set.
+layout(location = 11) flat out uint v_glyph;
+#endif
 
 void main() {
     mat3 R = rotation_matrix(unpack_rotation(in_rotation));
@@ -45,5 +49,8 @@ void main() {
     v_to_world = R;
 #endif
     v_cone = vec2(cos(in_half_angle), sin(in_half_angle));
+#ifdef GLYPH_INDEX
+    v_glyph = uint(gl_InstanceIndex) | AA_CONE;
+#endif
     gl_Position = frame.view_proj * vec4(in_center + R * local, 1.0);
 }

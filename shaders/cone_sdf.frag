@@ -58,7 +58,11 @@ void main() {
         sdf_cone(p + vec3(0, 0, h), s) - sdf_cone(p - vec3(0, 0, h), s));
     n = length(n) > 0.0 ? normalize(n) : -ray.dir;
     out_color = vec4(shade(v_color, n, -ray.dir), 1.0);
-    gl_FragDepth = ray_depth(ray, t);
+    float depth = ray_depth(ray, t);
+    gl_FragDepth = depth;
+#ifdef EFFECT_AA
+    aa_record(depth);
+#endif
 #ifdef DEBUG_OUTPUTS
     out_debug = debug_output(normalize(v_to_world * n), float(steps), s);
 #endif

@@ -8,6 +8,7 @@ use common::{assert_clean, context};
 use glam::{DQuat, DVec3, Vec3};
 use glyphmarch::accuracy::antialiasing::{reference_image, silhouette_error, REFERENCE_SIDE};
 use glyphmarch::scene::effects::Effects;
+use glyphmarch::scene::Cone;
 use glyphmarch::scene::Projection;
 use glyphmarch::{Camera, Ellipsoid, Method, Renderer, Scene};
 
@@ -312,6 +313,222 @@ fn extremes_stay_finite_and_no_worse() {
                     ));
                 }
             }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert_clean(&ctx);
+}
+
+/// A cone with its axis along `axis`, half-angle `theta` degrees, box half-size `s`.
+fn cone(center: DVec3, axis: DVec3, theta: f64, s: f64, color: Vec3) -> Cone {
+    let axis = axis.normalize();
+    let (b, c) = axis.any_orthonormal_pair();
+    let cone = Cone {
+        center,
+        axes: [axis, b, c],
+        half_angle_deg: theta,
+        half_size: s,
+        color,
+    };
+    cone.validate("test cone").unwrap();
+    cone
+}
+
+/// Cones are antialiased as glyphs of their own kind: a narrow cone through an ellipsoid (edges
+/// over the background, over the ellipsoid, and where the two cut each other), a wide one over
+/// it and a third alone; and the same cones in a scene without ellipsoids. With 8 samples the
+/// silhouettes' mean error against the 64-ray exact reference is at most a third of the error
+/// without (the issue's target), for sdf and analytic ellipsoids, in both projections. Only a
+/// scene with cones builds the pipelines that cast them; one of cones alone builds no
+/// ellipsoid pipeline.
+#[test]
+fn cones_are_antialiased_with_the_ellipsoids() {
+    let ctx = context();
+    let size = (96, 96);
+    let cones = vec![
+        cone(
+            DVec3::new(0.1, 0.0, 0.0),
+            DVec3::new(1.0, 0.35, 0.2),
+            12.0,
+            1.3,
+            Vec3::new(0.95, 0.85, 0.3),
+        ),
+        cone(
+            DVec3::new(0.9, 0.9, 0.4),
+            DVec3::new(0.2, 1.0, 0.5),
+            35.0,
+            0.55,
+            Vec3::new(0.3, 0.9, 0.5),
+        ),
+        cone(
+            DVec3::new(-1.3, -0.9, 0.2),
+            DVec3::new(0.4, -0.3, 1.0),
+            55.0,
+            0.45,
+            Vec3::new(0.8, 0.3, 0.8),
+        ),
+    ];
+    let ellipsoid = common::rotated_ellipsoid(
+        DVec3::ZERO,
+        DQuat::from_rotation_z(-0.4),
+        DVec3::new(1.1, 0.55, 0.45),
+        Vec3::new(0.2, 0.5, 0.9),
+    );
+    let camera = Camera::new(DVec3::new(1.0, 1.5, 6.0), DVec3::ZERO, DVec3::Y, 40.0).unwrap();
+    let mut failures = Vec::new();
+    for (name, glyphs) in [("with an ellipsoid", vec![ellipsoid]), ("alone", vec![])] {
+        let mut scene = scene_of(glyphs, camera);
+        scene.cones = cones.clone();
+        for projection in [Projection::Perspective, Projection::Orthographic] {
+            scene.set_projection(projection);
+            let camera = scene.camera_or_default();
+            let mut r = Renderer::new(&ctx, &scene, size).unwrap();
+            let reference = reference_image(
+                &scene,
+                &r.drawn_camera(&camera),
+                size,
+                r.near_plane(&camera),
+                REFERENCE_SIDE,
+            );
+            let methods = match scene.listed.is_empty() {
+                true => vec!["analytic"],
+                false => vec!["analytic", "sdf"],
+            };
+            for method in methods {
+                let method: Method = method.parse().unwrap();
+                r.set_effects(&scene, Effects::NONE).unwrap();
+                let without = r.render(method, &camera).unwrap();
+                let (plain, n) = silhouette_error(&without, &reference);
+                r.set_effects(&scene, Effects::parse("aa").unwrap())
+                    .unwrap();
+                let with = r.render(method, &camera).unwrap();
+                let (err, _) = silhouette_error(&with, &reference);
+                eprintln!(
+                    "cones {name} {projection:?} {method}: mean {:.2}/255 (without {:.2}), p99 \
+                     {:.1} (without {:.1}) over {n} px",
+                    err.mean, plain.mean, err.p99, plain.p99
+                );
+                if n < 150 || err.mean * 3.0 > plain.mean {
+                    failures.push(format!(
+                        "cones {name} {projection:?} {method}: {n} px, mean {:.2} vs {:.2}",
+                        err.mean, plain.mean
+                    ));
+                }
+            }
+            let pipelines = r.built_pipelines();
+            assert!(
+                pipelines
+                    .iter()
+                    .any(|p| p.starts_with("cones") && p.ends_with("with aa")),
+                "{pipelines:?}"
+            );
+            assert!(
+                pipelines
+                    .iter()
+                    .any(|p| p == "antialiasing shade, 8 samples (none, cones)"),
+                "{pipelines:?}"
+            );
+            if scene.listed.is_empty() {
+                assert!(
+                    pipelines
+                        .iter()
+                        .all(|p| p.starts_with("cones") || p.contains("antialias")),
+                    "{pipelines:?}"
+                );
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    // A scene without cones shades without casting them.
+    let (_, scene) = scenes().swap_remove(0);
+    let mut r = Renderer::new(&ctx, &scene, (32, 32)).unwrap();
+    r.set_effects(&scene, Effects::parse("aa").unwrap())
+        .unwrap();
+    r.render("analytic".parse().unwrap(), &scene.camera_or_default())
+        .unwrap();
+    assert!(
+        r.built_pipelines()
+            .iter()
+            .any(|p| p == "antialiasing shade, 8 samples (none)"),
+        "{:?}",
+        r.built_pipelines()
+    );
+    assert_clean(&ctx);
+}
+
+/// Cones at the extremes with antialiasing: half-angles of 0.05° and 89.9°, cones of 1e-6 and
+/// 1e6 (the same picture scaled), seen along the axis, and the eye inside a wide cone. Depth
+/// stays finite and no pixel is black (a NaN sample would make its pixel's mean one), the
+/// silhouettes are no worse than without, on average and at the 99th percentile.
+#[test]
+fn extreme_cones_stay_finite_and_no_worse() {
+    let ctx = context();
+    let size = (64, 64);
+    let color = Vec3::new(0.9, 0.7, 0.4);
+    let fan = |scale: f64| -> Vec<Cone> {
+        [0.05, 3.0, 30.0, 89.9]
+            .iter()
+            .enumerate()
+            .map(|(k, &theta)| {
+                let c = DVec3::new(k as f64 * 1.1 - 1.65, 0.2 * k as f64 - 0.3, 0.0) * scale;
+                let axis = DVec3::new(0.3 + 0.2 * k as f64, 1.0, 0.4 - 0.3 * k as f64);
+                cone(c, axis, theta, 0.5 * scale, color)
+            })
+            .collect()
+    };
+    let cam = |eye: DVec3, target: DVec3| Camera::new(eye, target, DVec3::Y, 40.0).unwrap();
+    let cases: Vec<(&str, Vec<Cone>, Camera)> = vec![
+        ("fan", fan(1.0), cam(DVec3::new(0.5, 1.0, 5.0), DVec3::ZERO)),
+        (
+            "tiny",
+            fan(1e-6),
+            cam(DVec3::new(0.5, 1.0, 5.0) * 1e-6, DVec3::ZERO),
+        ),
+        (
+            "huge",
+            fan(1e6),
+            cam(DVec3::new(0.5, 1.0, 5.0) * 1e6, DVec3::ZERO),
+        ),
+        (
+            "along the axis",
+            vec![cone(DVec3::ZERO, DVec3::Z, 25.0, 1.0, color)],
+            cam(DVec3::new(0.0, 0.0, 5.0), DVec3::ZERO),
+        ),
+        (
+            "eye inside",
+            vec![cone(DVec3::ZERO, DVec3::Z, 60.0, 3.0, color)],
+            cam(DVec3::new(0.0, 0.1, 2.0), DVec3::new(0.3, 0.0, -1.0)),
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (name, cones, camera) in cases {
+        let mut scene = scene_of(Vec::new(), camera);
+        scene.cones = cones;
+        let mut r = Renderer::new(&ctx, &scene, size).unwrap();
+        let reference = reference_image(&scene, &camera, size, r.near_plane(&camera), 8);
+        let method: Method = "analytic".parse().unwrap();
+        let without = r.render(method, &camera).unwrap();
+        let (plain, n) = silhouette_error(&without, &reference);
+        r.set_effects(&scene, Effects::parse("aa").unwrap())
+            .unwrap();
+        let with = r.render(method, &camera).unwrap();
+        assert!(with.depth.iter().all(|d| d.is_finite()), "{name}: depth");
+        let (err, _) = silhouette_error(&with, &reference);
+        eprintln!(
+            "cones {name}: mean {:.2}/255 (without {:.2}), p99 {:.1} (without {:.1}) over {n} px",
+            err.mean, plain.mean, err.p99, plain.p99
+        );
+        let black = with.rgba.chunks(4).filter(|p| p[..3] == [0, 0, 0]).count();
+        assert_eq!(black, 0, "{name}: black pixels");
+        if name == "eye inside" {
+            // Only the cone's inside shows, no silhouette: the image is the one without.
+            assert_eq!(n, 0, "{name}");
+            assert_eq!(with.rgba, without.rgba, "{name}");
+        } else if n < 50 || err.mean > plain.mean || err.p99 > plain.p99 + 2.0 {
+            failures.push(format!(
+                "{name}: {n} px, mean {:.2} vs {:.2}, p99 {:.1} vs {:.1}",
+                err.mean, plain.mean, err.p99, plain.p99
+            ));
         }
     }
     assert!(failures.is_empty(), "{failures:#?}");

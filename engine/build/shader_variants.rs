@@ -43,6 +43,11 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
             with(&[("QUAD_PROXY", "1"), ("QUAD_BOUNDS_BOX", "1")]),
         );
         add(&["cone_box.vert", "cone_sdf.frag"], with(&[]));
+        // Cones recording their ids for antialiasing (render/antialias.rs).
+        add(
+            &["cone_box.vert", "cone_sdf.frag"],
+            with(&[("EFFECT_AA", "1")]),
+        );
         // Ambient occlusion and shadows (render/effect_maps.rs) and antialiasing
         // (render/antialias.rs) in the sdf and analytic proxies: every non-empty subset of the
         // three (antialiasing's compute passes are listed below).
@@ -112,11 +117,11 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
     // The effect maps, once per scene (render/effect_maps.rs).
     out.push(("effect_maps.comp", Vec::new()));
     // Antialiasing (render/antialias.rs): the silhouette listing, and the shading for each
-    // subset of the map effects it shades with.
+    // subset of the map effects it shades with, with and without the scene's cones.
     out.push(("antialias_classify.comp", Vec::new()));
-    for set in 0..4u32 {
+    for set in 0..8u32 {
         let mut maps: Vec<(&'static str, &'static str)> = Vec::new();
-        if set != 0 {
+        if set & 3 != 0 {
             maps.push(("EFFECT_MAPS", "1"));
         }
         if set & 1 != 0 {
@@ -124,6 +129,9 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
         }
         if set & 2 != 0 {
             maps.push(("EFFECT_SHADOWS", "1"));
+        }
+        if set & 4 != 0 {
+            maps.push(("AA_CONES", "1"));
         }
         out.push(("antialias_shade.comp", maps));
     }

@@ -42,6 +42,10 @@ const uint AA_GROUP = 64u;
 // Pixels of a row each listing invocation takes (engine: render::antialias::RUN).
 const uint AA_RUN = 8u;
 
+// A cone's id carries this bit (its record index below it): the cones' records are their own
+// buffer, and a cone is cast and shaded as one (engine: render::antialias, `cones`).
+const uint AA_CONE = 0x80000000u;
+
 // Reversed-Z depths are ≥ 0, whose f32 bits order as the values do.
 uint64_t aa_word(float depth, uint glyph) {
     return (uint64_t(floatBitsToUint(depth)) << 32) | uint64_t(glyph + 1u);

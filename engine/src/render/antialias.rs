@@ -17,7 +17,11 @@
 //!    each other blend right with no sorting and no second layer stored. Listing first keeps
 //!    the costly part on full SIMD lanes of silhouette pixels only (on a CPU rasterizer a
 //!    full-screen fragment pass ran it for the busiest lane of every stamp).
-//! 4. Rendering resumes for the cones and the orientation letters, not antialiased.
+//! 4. Rendering resumes for the orientation letters.
+//!
+//! A scene's cones take part as glyphs of their own kind: drawn before the listing (their pass
+//! built with `EFFECT_AA` records them too, their ids marked `AA_CONE`), and cast exactly
+//! (ray ∩ double cone ∩ box) by a shading pass built with `AA_CONES`, only in scenes with cones.
 //!
 //! In a scene with a slice underlay the target is also copied once the underlay is drawn,
 //! before the glyphs (4 bytes per pixel): what a sample that hits no glyph shows.
@@ -86,6 +90,8 @@ pub struct ShadePush {
     /// Device address of the colours behind the glyphs (RGBA8 per pixel: the slice
     /// underlay as drawn), 0 where the background colour is behind them.
     pub behind: u64,
+    /// Device address of the cone records (0 in a scene without cones).
+    pub cones: u64,
 }
 
 /// One shading pipeline: for the map effects (ambient occlusion, shadows) it shades with and
@@ -110,6 +116,8 @@ pub struct AntialiasPass {
     projection: Projection,
     /// The most groups the shading pass runs ([`shading_groups_cap`]).
     max_groups: u32,
+    /// Whether the scene has cones (the shading passes are then built to cast them).
+    cones: bool,
 }
 
 /// The most groups the shading pass is dispatched with. On a GPU, one per 64 listed pixels up
@@ -173,13 +181,14 @@ fn buffers(
 impl AntialiasPass {
     /// The buffers and the listing pass for a target of `size` whose colour image is `color`
     /// (created with STORAGE usage), for `projection`; `underlay`: the scene draws a slice
-    /// underlay behind its glyphs.
+    /// underlay behind its glyphs; `cones`: it has cones.
     pub fn new(
         ctx: &Arc<Context>,
         size: (u32, u32),
         color: &Image,
         projection: Projection,
         underlay: bool,
+        cones: bool,
     ) -> Result<Self> {
         if !ctx.info.antialiasing {
             return Err(Error::MissingFeature(format!(
@@ -208,6 +217,7 @@ impl AntialiasPass {
             shades: Vec::new(),
             projection,
             max_groups: shading_groups_cap(ctx),
+            cones,
         })
     }
 
@@ -221,11 +231,15 @@ impl AntialiasPass {
         {
             return Ok(());
         }
+        let mut defines = maps.shader_defines();
+        if self.cones {
+            defines.push(("AA_CONES", "1"));
+        }
         let pipeline = Pipeline::compute_with_image(
             ctx,
-            &shade_name(samples, maps),
+            &self.shade_name(samples, maps),
             "antialias_shade.comp",
-            &maps.shader_defines(),
+            &defines,
             std::mem::size_of::<ShadePush>() as u32,
             &[SpecValue::U32(samples)],
             self.projection == Projection::Orthographic,
@@ -254,7 +268,11 @@ impl AntialiasPass {
     /// Names of the pipelines built.
     pub fn pipeline_names(&self) -> Vec<String> {
         std::iter::once("antialiasing classify".to_string())
-            .chain(self.shades.iter().map(|r| shade_name(r.samples, r.maps)))
+            .chain(
+                self.shades
+                    .iter()
+                    .map(|r| self.shade_name(r.samples, r.maps)),
+            )
             .collect()
     }
 
@@ -291,7 +309,14 @@ impl AntialiasPass {
         );
     }
 
-    /// After the glyph pass's rendering has ended: lists the silhouette pixels and shades
+    /// A shading pipeline's name.
+    fn shade_name(&self, samples: u32, maps: Effects) -> String {
+        let cones = if self.cones { ", cones" } else { "" };
+        format!("antialiasing shade, {samples} samples ({maps}{cones})")
+    }
+
+    /// After the glyph pass's rendering has ended (the ellipsoids in `glyphs` and the cones in
+    /// `cones` drawn, either absent): lists the silhouette pixels and shades
     /// them, `samples` each with `effects`' map effects (whose maps are `maps`), into `color`
     /// (the target's colour image, left in COLOR_ATTACHMENT_OPTIMAL for rendering to resume).
     /// `prepare(effects)` must have run.
@@ -301,7 +326,8 @@ impl AntialiasPass {
         enc: &mut Encoder<'_>,
         camera: &Camera,
         frame: &FrameConstants,
-        glyphs: &InstanceBuffer,
+        glyphs: Option<&InstanceBuffer>,
+        cones: Option<&InstanceBuffer>,
         effects: Effects,
         maps: Option<&EffectMaps>,
         color: &Image,
@@ -352,7 +378,15 @@ impl AntialiasPass {
                 A::SHADER_STORAGE_READ | A::INDIRECT_COMMAND_READ,
             ),
         );
-        let push = shade_push(camera, frame, self.size, samples, glyphs, self, maps);
+        let push = shade_push(
+            camera,
+            frame,
+            self.size,
+            samples,
+            (glyphs, cones),
+            self,
+            maps,
+        );
         enc.dispatch_indirect(&shade.pipeline, &push, &self.target, &self.silhouettes);
         enc.transition_images(&[ImageTransition {
             image: color.raw,
@@ -367,11 +401,6 @@ impl AntialiasPass {
     }
 }
 
-/// A shading pipeline's name.
-fn shade_name(samples: u32, maps: Effects) -> String {
-    format!("antialiasing shade, {samples} samples ({maps})")
-}
-
 /// What a shading pipeline is built for: the map effects, and the samples per pixel.
 fn shade_key(effects: Effects) -> (Effects, u32) {
     let maps = Effects {
@@ -382,13 +411,14 @@ fn shade_key(effects: Effects) -> (Effects, u32) {
     (maps, effects.aa.unwrap_or(Effects::DEFAULT_AA_SAMPLES))
 }
 
-/// The shading pass's constants: the camera's ray basis at the frame's f32 origin.
+/// The shading pass's constants: the camera's ray basis at the frame's f32 origin; `glyphs`:
+/// the ellipsoid and the cone records, where the scene has them.
 fn shade_push(
     camera: &Camera,
     frame: &FrameConstants,
     size: (u32, u32),
     samples: u32,
-    glyphs: &InstanceBuffer,
+    glyphs: (Option<&InstanceBuffer>, Option<&InstanceBuffer>),
     aa: &AntialiasPass,
     maps: Option<&EffectMaps>,
 ) -> ShadePush {
@@ -412,10 +442,11 @@ fn shade_push(
             bg[2],
             f32::from_bits(maps.map_or(0, |m| m.resolution)),
         ],
-        instances: glyphs.buffer.device_address(),
+        instances: glyphs.0.map_or(0, |g| g.buffer.device_address()),
         visibility: aa.visibility_address(),
         maps: maps.map_or(0, |m| m.address()),
         list: aa.silhouettes.device_address(),
         behind: aa.behind.as_ref().map_or(0, |b| b.device_address()),
+        cones: glyphs.1.map_or(0, |c| c.buffer.device_address()),
     }
 }

@@ -288,7 +288,7 @@ impl Renderer {
     /// from `scene`'s glyphs (the scene this renderer was made from) and its light, read the
     /// first time; with no effect nothing is built. Switching between effects whose maps exist
     /// builds nothing. They apply to the `sdf` and `analytic` methods, with frustum culling
-    /// or none; cones are drawn without them.
+    /// or none; cones are antialiased with them, and drawn without the map effects.
     pub fn set_effects(&mut self, scene: &Scene, effects: Effects) -> Result<()> {
         if effects.any() && self.culling == Culling::Occlusion {
             return Err(effects_with_occlusion());
@@ -367,6 +367,29 @@ impl Renderer {
         match Self::has_effects(method) {
             true => self.effects,
             false => Effects::NONE,
+        }
+    }
+
+    /// The effects the cones are drawn with in frames of `method`: antialiasing where the frame
+    /// is antialiased (the ellipsoids' method has it, or the scene has cones alone), never the
+    /// map effects (cones neither receive nor cast ambient occlusion and shadows).
+    fn cone_effects(&self, method: Method) -> Effects {
+        let aa = match self.ellipsoids {
+            Some(_) => self.effects_for(method).aa,
+            None => self.effects.aa,
+        };
+        Effects {
+            aa,
+            ..Effects::NONE
+        }
+    }
+
+    /// The effects a frame of `method` is drawn with: the ellipsoids', or in a scene of cones
+    /// alone the cones'.
+    fn frame_effects(&self, method: Method) -> Effects {
+        match self.ellipsoids {
+            Some(_) => self.effects_for(method),
+            None => self.cone_effects(method),
         }
     }
 
@@ -462,26 +485,29 @@ impl Renderer {
 
     /// Builds what `method` needs, once; nothing for glyph kinds the scene does not have.
     pub fn prepare(&mut self, method: Method) -> Result<()> {
-        if self.cones.is_some() && !self.proxies.iter().any(|p| p.shader == CONE_SHADER) {
+        if self.ellipsoids.is_some() && self.effects.any() && !Self::has_effects(method) {
+            return Err(crate::error::Error::Usage(format!(
+                "--effects {} applies to the sdf and analytic methods, not {method}",
+                self.effects
+            )));
+        }
+        let cone_variant = self.cone_effects(method).shader_variant();
+        if self.cones.is_some()
+            && !self
+                .proxies
+                .iter()
+                .any(|p| p.shader == CONE_SHADER && p.effects == cone_variant)
+        {
             self.proxies.push(ProxyPass::new(
                 &self.ctx,
                 CONE_SHADER,
                 Proxy::Box,
                 self.target.attachments,
                 self.projection,
-                Effects::NONE,
+                cone_variant,
             )?);
         }
-        if self.ellipsoids.is_none() {
-            return Ok(());
-        }
-        if self.effects.any() && !Self::has_effects(method) {
-            return Err(crate::error::Error::Usage(format!(
-                "--effects {} applies to the sdf and analytic methods, not {method}",
-                self.effects
-            )));
-        }
-        let effects = self.effects_for(method);
+        let effects = self.frame_effects(method);
         if effects.aa.is_some() {
             if self.antialias.is_none() {
                 self.antialias = Some(AntialiasPass::new(
@@ -490,11 +516,15 @@ impl Renderer {
                     &self.target.color,
                     self.projection,
                     self.underlay.is_some(),
+                    self.cones.is_some(),
                 )?);
             }
             if let Some(a) = &mut self.antialias {
                 a.prepare(&self.ctx, effects)?;
             }
+        }
+        if self.ellipsoids.is_none() {
+            return Ok(());
         }
         if self.occlusion_culls(method) && self.occlusion.is_none() {
             let size = self.size();
@@ -603,13 +633,13 @@ impl Renderer {
             .occlusion
             .as_ref()
             .filter(|_| self.occlusion_culls(method));
-        let antialias = self
-            .antialias
-            .as_ref()
-            .filter(|_| self.effects_for(method).aa.is_some());
+        let effects = self.frame_effects(method);
+        let antialias = self.antialias.as_ref().filter(|_| effects.aa.is_some());
         let mut pass = if let (Some(occ), Some(glyphs)) = (occlusion, &self.ellipsoids) {
-            self.record_occlusion_culled(&mut enc, method, &frame, glyphs, occ)
-        } else if let (Some(aa), Some(glyphs)) = (antialias, &self.ellipsoids) {
+            let mut pass = self.record_occlusion_culled(&mut enc, method, &frame, glyphs, occ);
+            self.record_cones(&mut pass, &frame, None);
+            pass
+        } else if let Some(aa) = antialias {
             // The listing and shading passes read what every glyph fragment recorded: a
             // rendering of its own, then compute, then rendering again.
             aa.record_clear(&mut enc);
@@ -621,13 +651,15 @@ impl Renderer {
                 pass = self.target.resume(&mut enc);
             }
             self.record_ellipsoids(&mut pass, method, camera, &frame, splat);
+            self.record_cones(&mut pass, &frame, Some(aa));
             drop(pass);
             aa.record_resolve(
                 &mut enc,
                 camera,
                 &frame,
-                glyphs,
-                self.effects_for(method),
+                self.ellipsoids.as_ref(),
+                self.cones.as_ref(),
+                effects,
                 self.effect_maps(),
                 &self.target.color,
             );
@@ -635,17 +667,46 @@ impl Renderer {
         } else {
             let mut pass = self.begin_pass(&mut enc, &frame);
             self.record_ellipsoids(&mut pass, method, camera, &frame, splat);
+            self.record_cones(&mut pass, &frame, None);
             pass
         };
-        // Cones are always sphere-traced, whatever the ellipsoids' method; both write true
-        // depth, so they cut each other correctly.
-        if let Some(cones) = self.cones.as_ref().filter(|_| self.show_cones) {
-            if let Some(p) = self.proxies.iter().find(|p| p.shader == CONE_SHADER) {
-                p.draw(&mut pass, &frame, cones, &[(0, cones.count)]);
-            }
-        }
         if let Some(labels) = self.labels.as_ref().filter(|_| self.show_labels) {
             labels.draw(&mut pass, camera, self.size());
+        }
+    }
+
+    /// The cones' draw, shown or not (a viewer toggles them); `aa`: the frame's antialiasing,
+    /// whose visibility words they record themselves in (the cone pass built for it).
+    /// Cones are always sphere-traced, whatever the ellipsoids' method; both write true depth,
+    /// so they cut each other correctly.
+    fn record_cones(
+        &self,
+        pass: &mut RenderPass<'_, '_>,
+        frame: &FrameConstants,
+        aa: Option<&AntialiasPass>,
+    ) {
+        let Some(cones) = self.cones.as_ref().filter(|_| self.show_cones) else {
+            return;
+        };
+        let variant = Effects {
+            aa: aa.map(|_| Effects::DEFAULT_AA_SAMPLES),
+            ..Effects::NONE
+        };
+        let Some(p) = self
+            .proxies
+            .iter()
+            .find(|p| p.shader == CONE_SHADER && p.effects == variant)
+        else {
+            return;
+        };
+        let all = [(0, cones.count)];
+        match aa {
+            Some(aa) => {
+                let visibility = Some(aa.visibility_address());
+                let push = EffectFrameConstants::new(frame, None, visibility, self.size().0);
+                p.draw(pass, &push, cones, &all);
+            }
+            None => p.draw(pass, frame, cones, &all),
         }
     }
 
