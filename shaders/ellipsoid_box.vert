@@ -21,6 +21,11 @@ layout(location = 2) in uvec2 in_ratios;
 layout(location = 3) in uvec2 in_rotation;
 layout(location = 4) in vec4 in_color;
 #endif
+#ifdef LISTED_ORIGINS
+// Occlusion culling's draw list holds copies of the records: each one's own index beside it
+// (engine: render::occlusion, `origins`), for its effect map and its antialiasing id.
+layout(location = 5) in uint in_record;
+#endif
 
 layout(location = 0) out vec3 v_local;
 layout(location = 1) flat out vec3 v_eye_local;
@@ -74,7 +79,11 @@ void main() {
     v_inside = inside ? 1u : 0u;
     v_size_px = size_on_screen_px(radii, eye_local);
 #ifdef GLYPH_INDEX
+#ifdef LISTED_ORIGINS
+    v_glyph = in_record;
+#else
     v_glyph = gl_InstanceIndex;
+#endif
 #endif
 #ifdef EFFECT_SHADOWS
     vec4 light = effect_light(frame.effect_maps);

@@ -22,6 +22,7 @@ layout(push_constant) uniform Push {
     CullParams p;
     uint phase;
     uint box_bounds;  // 1: bound the glyph's box (bare boxes, superquadrics), 0: its ellipsoid
+    uint keep_origins;  // 1: write each listed slot's record index (effects: maps, ids)
 } push;
 
 // Appends record `i` to the draw list: early from the front, late from the back.
@@ -35,6 +36,7 @@ void list_glyph(CullParams p, uint i, uint count, bool early) {
     }
     p.list.w[2u * slot] = p.src.w[2u * i];
     p.list.w[2u * slot + 1u] = p.src.w[2u * i + 1u];
+    if (push.keep_origins != 0u) p.origins.f[slot] = i;
 }
 
 void main() {

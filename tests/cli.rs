@@ -324,22 +324,18 @@ fn srgb_encoding_is_the_transfer_function_of_the_linear_image() {
 }
 
 /// `--effects`, `--light`, the reaches and the penumbra (README, "Effects"): bad lists, methods
-/// without effects, occlusion culling, bad light directions and out-of-range reaches (options
+/// without effects, bad light directions and out-of-range reaches (options
 /// and scene keys) get errors naming the problem; a good request renders and changes the
 /// picture, and other reaches change it again.
 #[test]
 fn effects_options_are_checked() {
-    let cases: [(&[&str], &str); 10] = [
+    let cases: [(&[&str], &str); 9] = [
         (&["--effects", "aa=1"], "samples per silhouette pixel"),
         (&["--effects", "fog"], "unknown effect \"fog\""),
         (&["--effects", "ao,map=1"], "map resolution"),
         (
             &["--effects", "ao", "--method", "poly100"],
             "applies to the sdf and analytic",
-        ),
-        (
-            &["--effects", "ao", "--cull", "occlusion"],
-            "--cull occlusion",
         ),
         (
             &["--effects", "shadows", "--light", "0,0,0"],
@@ -383,6 +379,11 @@ fn effects_options_are_checked() {
         ("effects_none", &[][..]),
         ("effects_both", &["--effects", "ao,shadows"][..]),
         ("effects_aa", &["--effects", "aa"][..]),
+        ("effects_all", &["--effects", "aa,ao,shadows"][..]),
+        (
+            "effects_occlusion",
+            &["--effects", "aa,ao,shadows", "--cull", "occlusion"][..],
+        ),
         (
             "effects_reaches",
             &[
@@ -400,4 +401,7 @@ fn effects_options_are_checked() {
     assert_ne!(read("effects_none"), read("effects_both"));
     assert_ne!(read("effects_both"), read("effects_reaches"));
     assert_ne!(read("effects_none"), read("effects_aa"));
+    // Occlusion culling draws the effects as frustum culling does.
+    assert_ne!(read("effects_aa"), read("effects_all"));
+    assert_eq!(read("effects_all"), read("effects_occlusion"));
 }

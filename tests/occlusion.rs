@@ -8,6 +8,7 @@ mod common;
 use common::*;
 use glam::DVec3;
 use glyphmarch::render::{Culling, RenderedImage};
+use glyphmarch::scene::effects::Effects;
 use glyphmarch::scene::Projection;
 use glyphmarch::{Camera, Method, Renderer, Scene};
 
@@ -40,11 +41,10 @@ fn orthographic_occlusion_culled_images_equal_unculled_ones() {
     culled_images_equal_unculled_ones(Projection::Orthographic);
 }
 
-fn culled_images_equal_unculled_ones(projection: Projection) {
-    let ctx = context();
-    let scene = dense_grid();
+/// The test's views of `scene`: a first frame, a jump, the same view again, the eye inside.
+fn views(scene: &Scene) -> [(&'static str, Camera); 4] {
     let (c, r) = scene.bounding_sphere();
-    let cameras = [
+    [
         (
             "front",
             Camera::new(c + DVec3::new(0.3, 0.4, 2.2 * r), c, DVec3::Y, 40.0).unwrap(),
@@ -70,9 +70,14 @@ fn culled_images_equal_unculled_ones(projection: Projection) {
             )
             .unwrap(),
         ),
-    ];
+    ]
+}
+
+fn culled_images_equal_unculled_ones(projection: Projection) {
+    let ctx = context();
+    let scene = dense_grid();
     let size = (160, 160);
-    let cameras = cameras.map(|(name, c)| (name, c.with_projection(projection)));
+    let cameras = views(&scene).map(|(name, c)| (name, c.with_projection(projection)));
     let mut plain = Renderer::new(&ctx, &scene, size).unwrap();
     plain.set_culling(Culling::None).unwrap();
     plain.set_projection(projection);
@@ -141,5 +146,61 @@ fn occlusion_culling_of_a_scene_without_ellipsoids_builds_nothing() {
     assert!(img.coverage(scene.background).iter().any(|&c| c));
     assert_eq!(r.occlusion_drawn().unwrap(), None);
     drop(r);
+    assert_clean(&ctx);
+}
+
+/// Effects under occlusion culling (ambient occlusion, shadows, antialiasing, and all three):
+/// each listed copy carries its record index, so its effect map and its antialiasing id are
+/// its own; the image is the frustum-culled image with the same effects, bit for bit, in every
+/// view (first frame, jump, steady state, eye inside), for sdf and analytic in box and quad
+/// proxies, and it still culls.
+#[test]
+fn effects_under_occlusion_culling_are_the_unculled_ones() {
+    let ctx = context();
+    let scene = dense_grid();
+    let size = (128, 128);
+    let cameras = views(&scene);
+    let mut plain = Renderer::new(&ctx, &scene, size).unwrap();
+    let mut culled = Renderer::new(&ctx, &scene, size).unwrap();
+    culled.set_culling(Culling::Occlusion).unwrap();
+    let n = culled.glyph_count();
+    let mut culled_somewhere = false;
+    for list in ["aa", "ao,shadows", "aa,ao,shadows"] {
+        let effects = Effects::parse(list).unwrap();
+        plain.set_effects(&scene, effects).unwrap();
+        culled.set_effects(&scene, effects).unwrap();
+        for name in ["analytic", "sdf", "analytic:proxy=box"] {
+            let method: Method = name.parse().unwrap();
+            for (view, camera) in &cameras {
+                let want = plain.render(method, camera).unwrap();
+                let got = culled.render(method, camera).unwrap();
+                let (early, late) = culled.occlusion_drawn().unwrap().unwrap();
+                let bad = differing(&got, &want);
+                eprintln!("{list} {name} {view}: drawn {early} + {late} of {n}, {bad} px differ");
+                assert_eq!(bad, 0, "{list} {name} {view}: {bad} pixels differ");
+                if *view == "steady" {
+                    culled_somewhere |= early + late < n * 9 / 10;
+                }
+            }
+        }
+    }
+    assert!(culled_somewhere, "never skipped a tenth of the glyphs");
+    let pipelines = culled.built_pipelines();
+    assert!(
+        pipelines
+            .iter()
+            .any(|p| p.ends_with("with aa,ao,shadows, listed")),
+        "{pipelines:?}"
+    );
+    // Without effects the culled draws are the plain ones again.
+    culled.set_effects(&scene, Effects::NONE).unwrap();
+    plain.set_effects(&scene, Effects::NONE).unwrap();
+    let camera = &cameras[2].1;
+    let method: Method = "analytic".parse().unwrap();
+    let a = culled.render(method, camera).unwrap();
+    let b = plain.render(method, camera).unwrap();
+    assert_eq!(differing(&a, &b), 0);
+    drop(plain);
+    drop(culled);
     assert_clean(&ctx);
 }

@@ -73,6 +73,14 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
             let mut quad = with(&effects);
             quad.push(("QUAD_PROXY", "1"));
             add(&["ellipsoid_quad.vert"], quad.clone());
+            add(&files, quad.clone());
+            // The same under occlusion culling: its listed copies with their record indices.
+            let mut listed = with(&effects);
+            listed.push(("LISTED_ORIGINS", "1"));
+            add(&["ellipsoid_box.vert"], listed.clone());
+            add(&files, listed);
+            quad.push(("LISTED_ORIGINS", "1"));
+            add(&["ellipsoid_quad.vert"], quad.clone());
             add(&files, quad);
         }
         // The compute splat (render/splat.rs): its march, the resolve pass, and the raster half

@@ -43,6 +43,6 @@ layout(buffer_reference, std430, buffer_reference_align = 16) buffer CullParams 
     Flags visible;      // 1 where the glyph was visible in the last frame's late test
     Draws draws;
     Floats pyramid;     // level 0 is the frame's depth, each next level the min of 2×2
-    uvec2 _pad;
+    Flags origins;      // with effects: each listed slot's record index (push.keep_origins)
 };
 #endif  // COMMON_CULL_GLSL

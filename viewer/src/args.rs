@@ -248,9 +248,11 @@ pub struct CullArgs {
 /// "Effects").
 #[derive(Args, Clone, Default)]
 pub struct EffectsArgs {
-    /// Shading effects, comma-separated: ao (ambient occlusion by the neighbouring glyphs),
-    /// shadows (soft shadows from one directional light), map=N (each glyph's precomputed
-    /// map: (N+1)² samples; default 12), or none. For the sdf and analytic methods.
+    /// Shading effects, comma-separated: aa or aa=N (antialiasing: silhouette pixels cast
+    /// again with N shaded samples, default 8; cones included), ao (ambient occlusion by the
+    /// neighbouring glyphs), shadows (soft shadows from one directional light), map=N (each
+    /// glyph's precomputed map: (N+1)² samples; default 12), or none. For the sdf and analytic
+    /// methods, with any --cull.
     #[arg(long, value_parser = parse_effects)]
     pub effects: Option<glyphmarch::scene::effects::Effects>,
     /// The direction towards the light of --effects shadows, world X,Y,Z (default: the

@@ -113,14 +113,19 @@ pub struct ProxyPass {
     pub shader: ProxyShader,
     /// The rasterised proxy (box or quad).
     pub proxy: Proxy,
-    /// The effects its shaders apply (ambient occlusion, shadows; none for the cones).
+    /// The effects its shaders apply (ambient occlusion, shadows, antialiasing; cones: only
+    /// antialiasing).
     pub effects: Effects,
+    /// Whether it draws occlusion culling's listed copies with their record indices beside
+    /// them (a second vertex stream: effects under occlusion culling).
+    pub listed_origins: bool,
 }
 
 impl ProxyPass {
     /// `proxy` applies to ellipsoids; cones always draw their boxes. The shaders are
     /// specialised for `projection`, and read the effect maps for `effects` (sdf and analytic
-    /// only: the caller checks).
+    /// only: the caller checks); `listed_origins`: the instances are occlusion culling's
+    /// listed copies, each one's record index in a second vertex buffer (with effects only).
     pub fn new(
         ctx: &Arc<Context>,
         shader: ProxyShader,
@@ -128,9 +133,10 @@ impl ProxyPass {
         attachments: Attachments,
         projection: Projection,
         effects: Effects,
+        listed_origins: bool,
     ) -> Result<Self> {
-        let mut bindings = [ellipsoid_binding(0)];
-        let mut attributes = ellipsoid_attributes(0, 0);
+        let mut bindings = vec![ellipsoid_binding(0)];
+        let mut attributes = ellipsoid_attributes(0, 0).to_vec();
         let mut proxy = proxy;
         let mut vertex_shader = match proxy {
             Proxy::Box => "ellipsoid_box.vert",
@@ -148,7 +154,7 @@ impl ProxyPass {
                 vertex_shader = "cone_box.vert";
                 proxy = Proxy::Box;
                 bindings[0].stride = crate::scene::CONE_INSTANCE_BYTES as u32;
-                attributes = cone_attributes();
+                attributes = cone_attributes().to_vec();
                 (
                     "cone_sdf.frag",
                     ConeConstants { max_steps, hit_eps }.values(),
@@ -163,13 +169,29 @@ impl ProxyPass {
             }
         }
         defines.extend(effects.shader_defines());
+        let listed_origins = listed_origins && effects.any();
+        if listed_origins {
+            defines.push(("LISTED_ORIGINS", "1"));
+            bindings.push(vk::VertexInputBindingDescription {
+                binding: 1,
+                stride: 4,
+                input_rate: vk::VertexInputRate::INSTANCE,
+            });
+            attributes.push(vk::VertexInputAttributeDescription {
+                location: 5,
+                binding: 1,
+                format: vk::Format::R32_UINT,
+                offset: 0,
+            });
+        }
         let push_constant_size = match effects.any() {
             true => std::mem::size_of::<EffectFrameConstants>(),
             false => std::mem::size_of::<FrameConstants>(),
         } as u32;
+        let listed = if listed_origins { ", listed" } else { "" };
         let name = match effects.any() {
             true => format!(
-                "{} proxies: {} with {effects}",
+                "{} proxies: {} with {effects}{listed}",
                 proxy.name(),
                 shader.label()
             ),
@@ -218,6 +240,7 @@ impl ProxyPass {
             shader,
             proxy,
             effects,
+            listed_origins,
         })
     }
 
@@ -244,16 +267,21 @@ impl ProxyPass {
     }
 
     /// Draws the records in `list` that the indirect command at `args` names (occlusion
-    /// culling's early or late pass).
-    pub fn draw_listed(
+    /// culling's early or late pass); `frame` as in `draw`. A pass built with
+    /// `listed_origins` also reads the records' indices, `origins` (the same slots).
+    pub fn draw_listed<F: bytemuck::Pod>(
         &self,
         pass: &mut RenderPass<'_, '_>,
-        frame: &FrameConstants,
+        frame: &F,
         list: &Buffer,
+        origins: Option<&Buffer>,
         args: (&Buffer, u64),
     ) {
+        let streams: Vec<&Buffer> = std::iter::once(list)
+            .chain(origins.filter(|_| self.listed_origins))
+            .collect();
         pass.bind_pipeline(&self.pipeline, frame)
-            .indexed_indirect_instanced(&[list], (&self.indices, vk::IndexType::UINT16), args);
+            .indexed_indirect_instanced(&streams, (&self.indices, vk::IndexType::UINT16), args);
     }
 }
 

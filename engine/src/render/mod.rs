@@ -224,9 +224,10 @@ impl Renderer {
                 } else {
                     format!("{} ({} proxies)", p.shader.label(), p.proxy.name())
                 };
-                match p.effects.any() {
-                    true => format!("{name} with {}", p.effects),
-                    false => name,
+                match (p.effects.any(), p.listed_origins) {
+                    (true, true) => format!("{name} with {}, listed", p.effects),
+                    (true, false) => format!("{name} with {}", p.effects),
+                    (false, _) => name,
                 }
             })
             .collect();
@@ -258,9 +259,6 @@ impl Renderer {
     /// needs buffer device addresses and `drawIndirectFirstInstance`; it applies to the raster
     /// methods (proxies and `polyN`), the others keep frustum culling.
     pub fn set_culling(&mut self, culling: Culling) -> Result<()> {
-        if culling == Culling::Occlusion && self.effects.any() {
-            return Err(effects_with_occlusion());
-        }
         if culling == Culling::Occlusion && !self.ctx.info.occlusion_culling {
             return Err(crate::error::Error::MissingFeature(format!(
                 "--cull occlusion needs bufferDeviceAddress and drawIndirectFirstInstance \
@@ -290,9 +288,6 @@ impl Renderer {
     /// builds nothing. They apply to the `sdf` and `analytic` methods, with frustum culling
     /// or none; cones are antialiased with them, and drawn without the map effects.
     pub fn set_effects(&mut self, scene: &Scene, effects: Effects) -> Result<()> {
-        if effects.any() && self.culling == Culling::Occlusion {
-            return Err(effects_with_occlusion());
-        }
         if effects.maps() {
             let params = *self
                 .effect_params
@@ -505,6 +500,7 @@ impl Renderer {
                 self.target.attachments,
                 self.projection,
                 cone_variant,
+                false,
             )?);
         }
         let effects = self.frame_effects(method);
@@ -535,9 +531,18 @@ impl Renderer {
                 self.projection,
             )?);
         }
+        // Effects under occlusion culling: the listed copies carry their record indices.
+        let listed = self.occlusion_culls(method) && effects.any();
+        if let (true, Some(occ)) = (listed, &mut self.occlusion) {
+            occ.keep_origins(&self.ctx)?;
+        }
         if let Some((shader, proxy)) = proxy_shader(method) {
+            let variant = effects.shader_variant();
             if !self.proxies.iter().any(|p| {
-                p.shader == shader && p.proxy == proxy && p.effects == effects.shader_variant()
+                p.shader == shader
+                    && p.proxy == proxy
+                    && p.effects == variant
+                    && p.listed_origins == listed
             }) {
                 self.proxies.push(ProxyPass::new(
                     &self.ctx,
@@ -545,7 +550,8 @@ impl Renderer {
                     proxy,
                     self.target.attachments,
                     self.projection,
-                    effects.shader_variant(),
+                    variant,
+                    listed,
                 )?);
             }
         }
@@ -635,23 +641,20 @@ impl Renderer {
             .filter(|_| self.occlusion_culls(method));
         let effects = self.frame_effects(method);
         let antialias = self.antialias.as_ref().filter(|_| effects.aa.is_some());
-        let mut pass = if let (Some(occ), Some(glyphs)) = (occlusion, &self.ellipsoids) {
-            let mut pass = self.record_occlusion_culled(&mut enc, method, &frame, glyphs, occ);
-            self.record_cones(&mut pass, &frame, None);
-            pass
-        } else if let Some(aa) = antialias {
+        if let Some(aa) = antialias {
             // The listing and shading passes read what every glyph fragment recorded: a
             // rendering of its own, then compute, then rendering again.
             aa.record_clear(&mut enc);
-            let mut pass = self.begin_pass(&mut enc, &frame);
-            if let Some(behind) = aa.behind() {
-                // The underlay as drawn, for the samples that hit no glyph.
-                drop(pass);
-                self.target.copy_color(&mut enc, behind);
-                pass = self.target.resume(&mut enc);
-            }
+        }
+        let mut pass = if let (Some(occ), Some(glyphs)) = (occlusion, &self.ellipsoids) {
+            self.record_occlusion_culled(&mut enc, method, &frame, glyphs, occ, antialias)
+        } else {
+            let mut pass = self.begin_frame_pass(&mut enc, &frame, antialias);
             self.record_ellipsoids(&mut pass, method, camera, &frame, splat);
-            self.record_cones(&mut pass, &frame, Some(aa));
+            pass
+        };
+        self.record_cones(&mut pass, &frame, antialias);
+        if let Some(aa) = antialias {
             drop(pass);
             aa.record_resolve(
                 &mut enc,
@@ -663,13 +666,8 @@ impl Renderer {
                 self.effect_maps(),
                 &self.target.color,
             );
-            self.target.resume(&mut enc)
-        } else {
-            let mut pass = self.begin_pass(&mut enc, &frame);
-            self.record_ellipsoids(&mut pass, method, camera, &frame, splat);
-            self.record_cones(&mut pass, &frame, None);
-            pass
-        };
+            pass = self.target.resume(&mut enc);
+        }
         if let Some(labels) = self.labels.as_ref().filter(|_| self.show_labels) {
             labels.draw(&mut pass, camera, self.size());
         }
@@ -710,6 +708,24 @@ impl Renderer {
         }
     }
 
+    /// `begin_pass`, and with antialiasing over a slice underlay the underlay as drawn copied
+    /// for the samples that hit no glyph.
+    fn begin_frame_pass<'e, 'a>(
+        &self,
+        enc: &'e mut Encoder<'a>,
+        frame: &FrameConstants,
+        aa: Option<&AntialiasPass>,
+    ) -> RenderPass<'e, 'a> {
+        match aa.and_then(|a| a.behind()) {
+            Some(behind) => {
+                drop(self.begin_pass(enc, frame));
+                self.target.copy_color(enc, behind);
+                self.target.resume(enc)
+            }
+            None => self.begin_pass(enc, frame),
+        }
+    }
+
     /// Starts the frame's rendering on the cleared target, the underlays drawn first.
     fn begin_pass<'e, 'a>(
         &self,
@@ -744,7 +760,10 @@ impl Renderer {
             if let Some((shader, proxy)) = proxy_shader(method) {
                 let effects = self.effects_for(method);
                 if let Some(p) = self.proxies.iter().find(|p| {
-                    p.shader == shader && p.proxy == proxy && p.effects == effects.shader_variant()
+                    p.shader == shader
+                        && p.proxy == proxy
+                        && p.effects == effects.shader_variant()
+                        && !p.listed_origins
                 }) {
                     if effects.any() {
                         let maps = self.effect_maps().filter(|_| effects.maps());
@@ -772,8 +791,9 @@ impl Renderer {
     }
 
     /// A raster method's ellipsoids with two-phase occlusion culling (see `occlusion`): the
-    /// early draw, the depth pyramid and late cull between two renderings, the late draw.
-    /// Returns the second rendering, still open.
+    /// early draw, the depth pyramid and late cull between two renderings, the late draw;
+    /// with the method's effects (their maps found, and antialiasing's words written, by each
+    /// listed copy's record index). Returns the second rendering, still open.
     fn record_occlusion_culled<'e, 'a>(
         &self,
         enc: &'e mut Encoder<'a>,
@@ -781,12 +801,20 @@ impl Renderer {
         frame: &FrameConstants,
         glyphs: &InstanceBuffer,
         occ: &OcclusionCuller,
+        aa: Option<&AntialiasPass>,
     ) -> RenderPass<'e, 'a> {
+        let effects = self.effects_for(method);
         let proxy = proxy_shader(method).and_then(|(shader, proxy)| {
-            self.proxies
-                .iter()
-                .find(|p| p.shader == shader && p.proxy == proxy && !p.effects.any())
+            self.proxies.iter().find(|p| {
+                p.shader == shader
+                    && p.proxy == proxy
+                    && p.effects == effects.shader_variant()
+                    && p.listed_origins == effects.any()
+            })
         });
+        let maps = self.effect_maps().filter(|_| effects.maps());
+        let aa_words = aa.map(|a| a.visibility_address());
+        let effect_frame = EffectFrameConstants::new(frame, maps, aa_words, self.size().0);
         let mesh = match method {
             Method::Poly(n) => self.poly.get(&n),
             _ => None,
@@ -797,14 +825,18 @@ impl Renderer {
             (None, None) => 0,
         };
         let draw = |pass: &mut RenderPass<'_, '_>, offset: u64| {
-            if let Some(p) = proxy {
-                p.draw_listed(pass, frame, &occ.list, (&occ.draws, offset));
-            } else if let Some(m) = mesh {
-                m.draw_listed(pass, frame, &occ.list, (&occ.draws, offset));
+            let args = (&occ.draws, offset);
+            match (proxy, mesh) {
+                (Some(p), _) if effects.any() => {
+                    p.draw_listed(pass, &effect_frame, &occ.list, occ.origins(), args)
+                }
+                (Some(p), _) => p.draw_listed(pass, frame, &occ.list, None, args),
+                (None, Some(m)) => m.draw_listed(pass, frame, &occ.list, args),
+                (None, None) => {}
             }
         };
         occ.record_early(enc, frame, glyphs, index_count);
-        draw(&mut self.begin_pass(enc, frame), 0);
+        draw(&mut self.begin_frame_pass(enc, frame, aa), 0);
         self.target.copy_depth(enc, occ.depth_buffer());
         let box_bounds = matches!(method, Method::Boxes(_) | Method::Superquadric { .. });
         occ.record_late(enc, box_bounds);
@@ -854,12 +886,4 @@ impl Renderer {
         })?;
         self.target.read(self.depth_map(camera))
     }
-}
-
-fn effects_with_occlusion() -> crate::error::Error {
-    crate::error::Error::Usage(
-        "--effects cannot be combined with --cull occlusion yet (its draw lists copy the \
-         records, and the effect maps are found by record index)"
-            .into(),
-    )
 }

@@ -17,7 +17,9 @@
 //! Device memory while culling is on: 36 bytes per glyph (a visibility flag and a slot of the
 //! draw list, which holds copies of the 32-byte records) and about 5.3 bytes per pixel (the
 //! pyramid: 4-byte texels over 4/3 of the frame, level 0 the frame's depth), plus 456 bytes of
-//! parameters and draw commands.
+//! parameters and draw commands. With effects (ambient occlusion, shadows, antialiasing) 4 bytes
+//! per glyph more: each listed copy's own record index (`origins`, a second vertex stream), which
+//! finds its effect map and names it in antialiasing's visibility words.
 
 use std::cell::Cell;
 use std::sync::Arc;
@@ -87,7 +89,7 @@ struct CullParams {
     visible: u64,
     draws: u64,
     pyramid: u64,
-    _pad: u64,
+    origins: u64,
 }
 
 #[repr(C)]
@@ -96,6 +98,8 @@ struct CullPush {
     params: u64,
     phase: u32,
     box_bounds: u32,
+    keep_origins: u32,
+    _pad: u32,
 }
 
 #[repr(C)]
@@ -133,6 +137,9 @@ pub struct OcclusionCuller {
     pub list: Buffer,
     /// The two indirect draw commands.
     pub draws: Buffer,
+    /// With effects: each slot's record index (4 bytes per glyph, beside `list`), made the
+    /// first time effects are drawn with culling.
+    origins: Option<Buffer>,
     pyramid: Buffer,
     levels: Vec<(u32, u32, u32)>,
     count: u32,
@@ -219,6 +226,7 @@ impl OcclusionCuller {
                 MemoryLocation::GpuToCpu,
             )?,
             pyramid: pyramid_buffer(ctx, &levels)?,
+            origins: None,
             levels,
             count: glyphs,
             fresh: Cell::new(true),
@@ -234,6 +242,26 @@ impl OcclusionCuller {
             self.fresh.set(true);
         }
         Ok(())
+    }
+
+    /// Keeps each listed copy's record index from now on (for effects), in a buffer made once.
+    pub fn keep_origins(&mut self, ctx: &Arc<Context>) -> Result<()> {
+        if self.origins.is_none() {
+            self.origins = Some(Buffer::new(
+                ctx,
+                "occlusion draw list's record indices",
+                self.count.max(1) as u64 * 4,
+                storage_usage() | vk::BufferUsageFlags::VERTEX_BUFFER,
+                MemoryLocation::GpuOnly,
+            )?);
+        }
+        Ok(())
+    }
+
+    /// Each listed copy's record index (after `keep_origins`): the second vertex stream of the
+    /// listed draws with effects.
+    pub fn origins(&self) -> Option<&Buffer> {
+        self.origins.as_ref()
     }
 
     /// Glyphs drawn by the early and the late pass of the last finished frame.
@@ -266,7 +294,7 @@ impl OcclusionCuller {
             visible: self.visible.device_address(),
             draws: self.draws.device_address(),
             pyramid: self.pyramid.device_address(),
-            _pad: 0,
+            origins: self.origins.as_ref().map_or(0, |b| b.device_address()),
         }
     }
 
@@ -354,6 +382,8 @@ impl OcclusionCuller {
             params: self.params.device_address(),
             phase,
             box_bounds: box_bounds as u32,
+            keep_origins: self.origins.is_some() as u32,
+            _pad: 0,
         };
         enc.dispatch(&self.cull, &push, self.count.div_ceil(64));
         enc.memory_barrier(
