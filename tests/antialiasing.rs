@@ -340,7 +340,7 @@ fn cone(center: DVec3, axis: DVec3, theta: f64, s: f64, color: Vec3) -> Cone {
 /// silhouettes' mean error against the 64-ray exact reference is at most a third of the error
 /// without (the target), for sdf and analytic ellipsoids, in both projections. Only a
 /// scene with cones builds the pipelines that cast them; one of cones alone builds no
-/// ellipsoid pipeline.
+/// ellipsoid pipeline, and refuses ambient occlusion and shadows with an error saying why.
 #[test]
 fn cones_are_antialiased_with_the_ellipsoids() {
     let ctx = context();
@@ -435,6 +435,13 @@ fn cones_are_antialiased_with_the_ellipsoids() {
                         .all(|p| p.starts_with("cones") || p.contains("antialias")),
                     "{pipelines:?}"
                 );
+                // Ambient occlusion and shadows fall on ellipsoids only: asked for in a scene
+                // of cones alone, an error says so.
+                let err = r
+                    .set_effects(&scene, Effects::parse("aa,ao").unwrap())
+                    .unwrap_err()
+                    .to_string();
+                assert!(err.contains("only cones"), "{err}");
             }
         }
     }

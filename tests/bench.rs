@@ -502,6 +502,39 @@ fn piped_runs_report_progress_and_provenance() {
         row["date"].as_str().is_some_and(|d| d.ends_with('Z')),
         "{row}"
     );
+    // With effects, each ao/shadows entry records the settings its maps were built with.
+    let out = binary::bin()
+        .arg("accuracy")
+        .arg(&scene)
+        .args([
+            "--methods",
+            "analytic",
+            "--size",
+            "48x48",
+            "--timing-frames",
+            "1",
+            "--effects",
+            "ao,shadows",
+            "--light",
+            "0,2,0",
+            "--ao-reach",
+            "2",
+            "--out",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    binary::assert_succeeded(&out);
+    let rows = common::read_json(&dir.join("accuracy.json"));
+    let effects = rows[0]["effects"].as_array().unwrap();
+    let entry = |name: &str| effects.iter().find(|e| e["effect"] == name).unwrap();
+    assert_eq!(entry("ao")["reaches"]["ao"], 2.0, "{effects:?}");
+    assert_eq!(entry("shadows")["reaches"]["shadow"], 4.0, "{effects:?}");
+    assert_eq!(
+        entry("shadows")["light"],
+        serde_json::json!([0.0, 1.0, 0.0])
+    );
+    assert!(entry("ao").get("light").is_none(), "{effects:?}");
 
     let out = binary::bin().arg("--list-devices").output().unwrap();
     binary::assert_succeeded(&out);

@@ -489,7 +489,15 @@ impl Viewer {
                 // The maps are rebuilt: frames in flight must be done with the old ones.
                 run.ctx.wait_idle()?;
                 let start = std::time::Instant::now();
-                run.renderer.set_effects(&self.options.scene, effects)?;
+                match run.renderer.set_effects(&self.options.scene, effects) {
+                    // Not for this scene (ambient occlusion in a scene of cones alone): say
+                    // so and keep drawing as before.
+                    Err(glyphmarch::Error::Usage(why)) => {
+                        eprintln!("effects: {why}");
+                        return Ok(());
+                    }
+                    other => other?,
+                }
                 run.renderer.prepare(self.controls.method)?;
                 eprintln!(
                     "effects: {effects} (maps built in {:.0} ms)",

@@ -139,6 +139,13 @@ pub struct EffectRow {
     pub maps_ms: f64,
     /// Bytes of the maps on the device.
     pub maps_bytes: u64,
+    /// ao, shadows: the reaches (units ℓ) and the penumbra the maps were built with.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reaches: Option<crate::scene::effects::EffectReaches>,
+    /// shadows: the unit world direction towards the light (the scene's `light`, `--light`,
+    /// or the default over the camera's shoulder).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub light: Option<[f64; 3]>,
 }
 
 fn is_zero(x: &u32) -> bool {
@@ -505,6 +512,10 @@ pub fn run(
                     gpu_ms_p50,
                     maps_ms: maps.map_or(0.0, |m| m.build_ms),
                     maps_bytes: maps.map_or(0, |m| m.bytes()),
+                    reaches: Some(scene.reaches),
+                    light: effect
+                        .shadows
+                        .then(|| scene.effect_params().light.normalize().to_array()),
                 });
                 renderer.set_effects(scene, Effects::NONE)?;
             }
@@ -529,6 +540,8 @@ pub fn run(
                     gpu_ms_p50,
                     maps_ms: 0.0,
                     maps_bytes: 0,
+                    reaches: None,
+                    light: None,
                 });
                 renderer.set_effects(scene, Effects::NONE)?;
             }

@@ -372,6 +372,8 @@ mod tests {
             gpu_ms_p50: Some(2.5),
             maps_ms: 1.0,
             maps_bytes: 100,
+            reaches: None,
+            light: None,
         });
         let mut out = Vec::new();
         fill_csv(

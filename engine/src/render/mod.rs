@@ -286,8 +286,15 @@ impl Renderer {
     /// from `scene`'s glyphs (the scene this renderer was made from) and its light, read the
     /// first time; with no effect nothing is built. Switching between effects whose maps exist
     /// builds nothing. They apply to the `sdf` and `analytic` methods, with frustum culling
-    /// or none; cones are antialiased with them, and drawn without the map effects.
+    /// or none; cones are antialiased with them, and drawn without the map effects (asking
+    /// for those in a scene of cones alone is an error saying so).
     pub fn set_effects(&mut self, scene: &Scene, effects: Effects) -> Result<()> {
+        if effects.maps() && self.ellipsoids.is_none() && self.cones.is_some() {
+            return Err(crate::error::Error::Usage(format!(
+                "--effects {effects}: ambient occlusion and shadows fall on ellipsoids, and this \
+                 scene has only cones (cones are drawn without them; aa applies to cones)"
+            )));
+        }
         if effects.maps() {
             let params = *self
                 .effect_params
