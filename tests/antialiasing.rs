@@ -7,6 +7,7 @@ mod common;
 use common::{assert_clean, context};
 use glam::{DQuat, DVec3, Vec3};
 use glyphmarch::accuracy::antialiasing::{reference_image, silhouette_error, REFERENCE_SIDE};
+use glyphmarch::render::Culling;
 use glyphmarch::scene::effects::Effects;
 use glyphmarch::scene::Cone;
 use glyphmarch::scene::Projection;
@@ -168,7 +169,7 @@ fn only_silhouette_pixels_change() {
 /// Over a slice underlay the silhouettes blend with the underlay as drawn, not with the
 /// background colour: two glyphs over a uniform grey underlay give, pixel for pixel (within
 /// 1/255), the image of the same glyphs over a background of that grey (the scene's own
-/// background is dark).
+/// background is dark); with occlusion culling the same image.
 #[test]
 fn silhouettes_blend_with_the_underlay() {
     use glyphmarch::scene::field::{Affine, AffineSource};
@@ -206,14 +207,20 @@ fn silhouettes_blend_with_the_underlay() {
     over_grey.background = [grey; 3];
     let method: Method = "analytic".parse().unwrap();
     let aa = Effects::parse("aa").unwrap();
-    let draw = |scene: &Scene, effects: Effects| {
+    let draw_culled = |scene: &Scene, effects: Effects, culling: Culling| {
         let mut r = Renderer::new(&ctx, scene, size).unwrap();
+        r.set_culling(culling).unwrap();
         r.set_effects(scene, effects).unwrap();
         r.render(method, &camera).unwrap().rgba
     };
+    let draw = |scene: &Scene, effects: Effects| draw_culled(scene, effects, Culling::Frustum);
+    // First, so that no earlier frame's copy lies in the memory its buffers get.
+    let culled = draw_culled(&over_underlay, aa, Culling::Occlusion);
     let with_underlay = draw(&over_underlay, aa);
     let with_grey = draw(&over_grey, aa);
     let without = draw(&over_underlay, Effects::NONE);
+    // Occlusion culling's two renderings copy the underlay the same way.
+    assert!(culled == with_underlay, "{name}: occlusion culled");
     let differ = |a: &[u8], b: &[u8], by: u8| {
         (0..a.len() / 4)
             .filter(|&k| (0..3).any(|c| a[4 * k + c].abs_diff(b[4 * k + c]) > by))
