@@ -109,6 +109,13 @@ def test_effects_match_the_cli(synthetic, cli):
         "--effects", "aa", "--out", png)
     assert_same_image(smooth, png, size)
     assert (plain != smooth).any()
+    # Occlusion culling draws every effect as frustum culling does.
+    every = glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size,
+                              effects="aa,ao,shadows", light=(0, 1, 0.5))
+    culled = glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size,
+                               effects="aa,ao,shadows", light=(0, 1, 0.5), cull="occlusion")
+    assert (every == culled).all()
+    assert (every != smooth).any()
     with pytest.raises(glyphmarch.InputError, match="samples per silhouette pixel"):
         glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="aa=1")
     with pytest.raises(glyphmarch.InputError, match="applies to the sdf and analytic"):
