@@ -7,6 +7,7 @@ mod common;
 use common::{assert_clean, context};
 use glam::{DQuat, DVec3, Vec3};
 use glyphmarch::accuracy::antialiasing::{reference_image, silhouette_error, REFERENCE_SIDE};
+use glyphmarch::accuracy::MeanP99;
 use glyphmarch::render::Culling;
 use glyphmarch::scene::effects::Effects;
 use glyphmarch::scene::Cone;
@@ -276,6 +277,28 @@ fn resized_targets_antialias_as_new_ones() {
     assert_clean(&ctx);
 }
 
+/// Prints a silhouette error `err` beside the error `plain` without antialiasing over the same
+/// `n` pixels; a failure (named `label`) where fewer than `min_pixels` were compared or the
+/// error is worse than without, on average or at the 99th percentile (by more than 2/255).
+fn worse_than_without(
+    label: &str,
+    n: usize,
+    min_pixels: usize,
+    err: MeanP99,
+    plain: MeanP99,
+) -> Option<String> {
+    eprintln!(
+        "{label}: mean {:.2}/255 (without {:.2}), p99 {:.1} (without {:.1}) over {n} px",
+        err.mean, plain.mean, err.p99, plain.p99
+    );
+    (n < min_pixels || err.mean > plain.mean || err.p99 > plain.p99 + 2.0).then(|| {
+        format!(
+            "{label}: {n} px, mean {:.2} vs {:.2}, p99 {:.1} vs {:.1}",
+            err.mean, plain.mean, err.p99, plain.p99
+        )
+    })
+}
+
 /// The extremes with antialiasing (and with it and both map effects): needles, disks, tiny and
 /// huge glyphs, a huge glyph beside tiny ones, the eye inside a glyph. Depth stays finite, and
 /// the silhouettes are no worse than without antialiasing, on average and at the 99th
@@ -305,19 +328,12 @@ fn extremes_stay_finite_and_no_worse() {
                     continue;
                 }
                 let (err, _) = silhouette_error(&with, &reference);
-                eprintln!(
-                    "{name} {method}: mean {:.2}/255 (without {:.2}), p99 {:.1} (without \
-                     {:.1}) over {n} px",
-                    err.mean, plain.mean, err.p99, plain.p99
-                );
+                let label = format!("{name} {method}");
                 if name == "eye inside a glyph" {
                     assert_eq!(n, 0, "{name}");
                     assert_eq!(with.rgba, without.rgba, "{name}");
-                } else if n < 20 || err.mean > plain.mean || err.p99 > plain.p99 + 2.0 {
-                    failures.push(format!(
-                        "{name} {method}: {n} px, mean {:.2} vs {:.2}, p99 {:.1} vs {:.1}",
-                        err.mean, plain.mean, err.p99, plain.p99
-                    ));
+                } else {
+                    failures.extend(worse_than_without(&label, n, 20, err, plain));
                 }
             }
         }
@@ -528,20 +544,19 @@ fn extreme_cones_stay_finite_and_no_worse() {
         let with = r.render(method, &camera).unwrap();
         assert!(with.depth.iter().all(|d| d.is_finite()), "{name}: depth");
         let (err, _) = silhouette_error(&with, &reference);
-        eprintln!(
-            "cones {name}: mean {:.2}/255 (without {:.2}), p99 {:.1} (without {:.1}) over {n} px",
-            err.mean, plain.mean, err.p99, plain.p99
-        );
         let black = with.rgba.chunks(4).filter(|p| p[..3] == [0, 0, 0]).count();
         assert_eq!(black, 0, "{name}: black pixels");
         if name == "eye inside" {
             // Only the cone's inside shows, no silhouette: the image is the one without.
             assert_eq!(n, 0, "{name}");
             assert_eq!(with.rgba, without.rgba, "{name}");
-        } else if n < 50 || err.mean > plain.mean || err.p99 > plain.p99 + 2.0 {
-            failures.push(format!(
-                "{name}: {n} px, mean {:.2} vs {:.2}, p99 {:.1} vs {:.1}",
-                err.mean, plain.mean, err.p99, plain.p99
+        } else {
+            failures.extend(worse_than_without(
+                &format!("cones {name}"),
+                n,
+                50,
+                err,
+                plain,
             ));
         }
     }

@@ -73,6 +73,39 @@ fn views(scene: &Scene) -> [(&'static str, Camera); 4] {
     ]
 }
 
+/// Renders `method` from each of `cameras` with `plain` and with the occlusion-culling
+/// `culled` renderer: the images must be the same, bit for bit, and no more glyphs drawn than
+/// exist. Returns whether the steady view skipped a tenth of the glyphs or more.
+fn views_match(
+    plain: &mut Renderer,
+    culled: &mut Renderer,
+    method: Method,
+    label: &str,
+    cameras: &[(&str, Camera)],
+) -> bool {
+    let n = culled.glyph_count();
+    let mut skipped = false;
+    for (view, camera) in cameras {
+        let want = plain.render(method, camera).unwrap();
+        let got = culled.render(method, camera).unwrap();
+        let (early, late) = culled.occlusion_drawn().unwrap().unwrap();
+        let bad = differing(&got, &want);
+        eprintln!("{label:14} {view:7}: drawn {early} early + {late} late of {n}, {bad} px differ");
+        assert_eq!(
+            bad, 0,
+            "{label} {view}: the culled image differs in {bad} pixels"
+        );
+        assert!(
+            early + late <= n,
+            "{label} {view}: more glyphs drawn than exist"
+        );
+        if *view == "steady" {
+            skipped |= early + late < n * 9 / 10;
+        }
+    }
+    skipped
+}
+
 fn culled_images_equal_unculled_ones(projection: Projection) {
     let ctx = context();
     let scene = dense_grid();
@@ -84,7 +117,6 @@ fn culled_images_equal_unculled_ones(projection: Projection) {
     let mut culled = Renderer::new(&ctx, &scene, size).unwrap();
     culled.set_culling(Culling::Occlusion).unwrap();
     culled.set_projection(projection);
-    let n = culled.glyph_count();
     let mut culled_somewhere = false;
     for name in [
         "sdf",
@@ -95,26 +127,7 @@ fn culled_images_equal_unculled_ones(projection: Projection) {
         "poly100",
     ] {
         let method: Method = name.parse().unwrap();
-        for (view, camera) in &cameras {
-            let want = plain.render(method, camera).unwrap();
-            let got = culled.render(method, camera).unwrap();
-            let (early, late) = culled.occlusion_drawn().unwrap().unwrap();
-            let bad = differing(&got, &want);
-            eprintln!(
-                "{name:14} {view:7}: drawn {early} early + {late} late of {n}, {bad} px differ"
-            );
-            assert_eq!(
-                bad, 0,
-                "{name} {view}: the culled image differs in {bad} pixels"
-            );
-            assert!(
-                early + late <= n,
-                "{name} {view}: more glyphs drawn than exist"
-            );
-            if *view == "steady" {
-                culled_somewhere |= early + late < n * 9 / 10;
-            }
-        }
+        culled_somewhere |= views_match(&mut plain, &mut culled, method, name, &cameras);
     }
     assert!(
         culled_somewhere,
@@ -163,7 +176,6 @@ fn effects_under_occlusion_culling_are_the_unculled_ones() {
     let mut plain = Renderer::new(&ctx, &scene, size).unwrap();
     let mut culled = Renderer::new(&ctx, &scene, size).unwrap();
     culled.set_culling(Culling::Occlusion).unwrap();
-    let n = culled.glyph_count();
     let mut culled_somewhere = false;
     for list in ["aa", "ao,shadows", "aa,ao,shadows"] {
         let effects = Effects::parse(list).unwrap();
@@ -171,17 +183,8 @@ fn effects_under_occlusion_culling_are_the_unculled_ones() {
         culled.set_effects(&scene, effects).unwrap();
         for name in ["analytic", "sdf", "analytic:proxy=box"] {
             let method: Method = name.parse().unwrap();
-            for (view, camera) in &cameras {
-                let want = plain.render(method, camera).unwrap();
-                let got = culled.render(method, camera).unwrap();
-                let (early, late) = culled.occlusion_drawn().unwrap().unwrap();
-                let bad = differing(&got, &want);
-                eprintln!("{list} {name} {view}: drawn {early} + {late} of {n}, {bad} px differ");
-                assert_eq!(bad, 0, "{list} {name} {view}: {bad} pixels differ");
-                if *view == "steady" {
-                    culled_somewhere |= early + late < n * 9 / 10;
-                }
-            }
+            let label = format!("{list} {name}");
+            culled_somewhere |= views_match(&mut plain, &mut culled, method, &label, &cameras);
         }
     }
     assert!(culled_somewhere, "never skipped a tenth of the glyphs");

@@ -515,7 +515,7 @@ pub fn run(
                     reaches: Some(scene.reaches),
                     light: effect
                         .shadows
-                        .then(|| scene.effect_params().light.normalize().to_array()),
+                        .then(|| scene.effect_light().normalize().to_array()),
                 });
                 renderer.set_effects(scene, Effects::NONE)?;
             }

@@ -277,11 +277,16 @@ impl ProxyPass {
         origins: Option<&Buffer>,
         args: (&Buffer, u64),
     ) {
-        let streams: Vec<&Buffer> = std::iter::once(list)
-            .chain(origins.filter(|_| self.listed_origins))
-            .collect();
+        let both;
+        let streams: &[&Buffer] = match origins.filter(|_| self.listed_origins) {
+            Some(origins) => {
+                both = [list, origins];
+                &both
+            }
+            None => std::slice::from_ref(&list),
+        };
         pass.bind_pipeline(&self.pipeline, frame)
-            .indexed_indirect_instanced(&streams, (&self.indices, vk::IndexType::UINT16), args);
+            .indexed_indirect_instanced(streams, (&self.indices, vk::IndexType::UINT16), args);
     }
 }
 

@@ -509,11 +509,16 @@ impl Scene {
     pub fn effect_params(&self) -> effects::EffectParams {
         let unit = effects::median(self.ellipsoids().map(|e| e.radii.max_element()).collect())
             .unwrap_or(1.0);
-        let light = self.light.unwrap_or_else(|| {
+        effects::EffectParams::with_reaches(unit, self.effect_light(), self.reaches)
+    }
+
+    /// The direction towards the light the effects use (not normalised): the scene's `light`,
+    /// else the default over the camera's shoulder.
+    pub fn effect_light(&self) -> DVec3 {
+        self.light.unwrap_or_else(|| {
             let (f, r, u) = self.camera_or_default().basis();
             effects::default_light(f, r, u)
-        });
-        effects::EffectParams::with_reaches(unit, light, self.reaches)
+        })
     }
 
     /// The scene's camera, or one on +z looking at the centre that frames the bounding sphere.
