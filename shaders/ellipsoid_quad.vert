@@ -183,14 +183,16 @@ void main() {
     v_inside = near_cut ? 1u : 0u;
     v_size_px = size_on_screen_px(radii, eye_local);
 #ifdef GLYPH_INDEX
-#ifdef LISTED_ORIGINS
+#if defined(LISTED_ORIGINS)
     v_glyph = in_record;
+#elif defined(LISTED_INSTANCES)
+    v_glyph = frame.splat_raster.list[gl_InstanceIndex];  // the record listed, not the slot
 #else
     v_glyph = gl_InstanceIndex;
 #endif
 #endif
 #ifdef EFFECT_SHADOWS
-    vec4 light = effect_light(frame.effect_maps);
+    vec4 light = effect_light(frame_effect_maps());
     v_light_local = vec4(transpose(R) * light.xyz, light.w);
 #endif
 #ifdef DEBUG_OUTPUTS

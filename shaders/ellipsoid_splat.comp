@@ -29,6 +29,13 @@ struct SplatFrame {
 };
 SplatFrame frame;
 #include "common/shading.glsl"
+#ifdef EFFECT_MAPS
+#include "common/effects.glsl"
+// The effect maps (address from the raster list's header, resolution in the background's
+// alpha), read once per invocation.
+EffectMaps maps;
+uint map_resolution;
+#endif
 
 layout(push_constant) uniform Push {
     SplatPush p;
@@ -38,17 +45,27 @@ layout(push_constant) uniform Push {
 // pixel's shaded colour (RGBA8: the nearest hit's colour wins with its depth, so the resolve
 // fetches no glyph record), or with DEBUG_OUTPUTS the glyph index + 1 (the resolve then
 // recomputes normal and steps for the debug attachment).
+// With EFFECT_MAPS the colour is then scaled by the glyph's ambient occlusion and/or shadow at
+// the hit (effects.glsl, as the raster methods' apply_effects): the map at unit-frame direction
+// q, the glyph-frame normal Λ⁻¹q, `light_local` the light in the glyph's frame (w: k).
 // The lighting needs only the cosine between the glyph-frame normal n = Λ⁻¹q and the ray's
 // glyph-frame direction v = Λd: n·v = q·d, so cos = |q·d| / (|Λ⁻¹q| |Λd|), with |Λd| the
 // world ray's length (a rotation away): one square root instead of two normalisations.
 uint64_t pack_hit(float depth, vec3 q, vec3 d, vec3 inv_radii, float ray_len2, vec3 color,
-                  uint index) {
+                  uint index, vec4 light_local) {
 #ifdef DEBUG_OUTPUTS
     uint low = index + 1u;
 #else
     vec3 n = q * inv_radii;
-    float cos_nv = max(abs(dot(q, d)) / sqrt(dot(n, n) * ray_len2), 0.0);
-    uint low = packUnorm4x8(vec4(shade_cos(color, cos_nv), 1.0));
+    float n2 = dot(n, n);
+    float cos_nv = max(abs(dot(q, d)) / sqrt(n2 * ray_len2), 0.0);
+    vec3 c = shade_cos(color, cos_nv);
+#ifdef EFFECT_MAPS
+    float f = pipeline_effect_factor(maps, map_resolution, index, q, n * inversesqrt(n2),
+                                     light_local);
+    c = distinct_from_background(c * f);
+#endif
+    uint low = packUnorm4x8(vec4(c, 1.0));
 #endif
     return (uint64_t(floatBitsToUint(depth)) << 32) | uint64_t(low);
 }
@@ -67,6 +84,7 @@ struct SplatJob {
     vec3 ux;       // (orthographic: its direction is u0, its origin o + x·ux + y·uy)
     vec3 uy;
     vec3 inv_radii;
+    vec4 light_local;  // the light in the glyph's frame, w: k (EFFECT_SHADOWS; else unused)
 };
 
 // Appends the glyph to the raster half's list.
@@ -78,7 +96,8 @@ void to_raster(uint index) {
 
 // Glyphs so thin seen from the eye that o + s·d cancels in f32 (GlyphRays.thin): this
 // invocation tests each pixel of the rectangle from the glyph's box face itself.
-void splat_thin(GlyphRays rays, Glyph g, uint index, SplatView view, ivec2 first, uvec2 size) {
+void splat_thin(GlyphRays rays, Glyph g, uint index, SplatView view, ivec2 first, uvec2 size,
+                vec4 light_local) {
     Visibility vis = push.p.vis;
     uint width = push.p.size_count.x;
     for (uint y = 0u; y < size.y; ++y) {
@@ -92,7 +111,8 @@ void splat_thin(GlyphRays rays, Glyph g, uint index, SplatView view, ivec2 first
             float s = thin_glyph_hit(rays, e, dir, q, steps);
             if (s < view.near) continue;
             uint64_t packed = pack_hit(splat_depth(view, s), q, rays.to_unit * dir,
-                                       1.0 / g.radii, dot(dir, dir), g.color, index);
+                                       1.0 / g.radii, dot(dir, dir), g.color, index,
+                                       light_local);
             atomicMax(vis.px[px.y * width + px.x], packed);
         }
     }
@@ -170,10 +190,17 @@ SplatJob set_up(uint index, SplatView view) {
     }
 
     GlyphRays rays = glyph_rays(g, eye);
+#ifdef EFFECT_SHADOWS
+    vec4 light = effect_light(maps);
+    vec4 light_local = vec4(rays.Rt * light.xyz, light.w);
+#else
+    vec4 light_local = vec4(0.0);
+#endif
     if (rays.thin) {
-        splat_thin(rays, g, index, view, first, extent_px);
+        splat_thin(rays, g, index, view, first, extent_px, light_local);
         return job;
     }
+    job.light_local = light_local;
     job.area = area;
     job.width = extent_px.x;
     job.first = uint(first.x) | (uint(first.y) << 16);
@@ -219,7 +246,7 @@ void splat_rectangle(SplatJob job, SplatView view) {
         vec3 dir = ORTHOGRAPHIC == 1u ? view.ray0
                                       : view.ray0 + ndc.x * view.ray_dx + ndc.y * view.ray_dy;
         uint64_t packed = pack_hit(splat_depth(view, s), o + s * d, d, job.inv_radii,
-                                   dot(dir, dir), color, job.index);
+                                   dot(dir, dir), color, job.index, job.light_local);
         atomicMax(vis.px[px.y * width + px.x], packed);
     }
 }
@@ -227,6 +254,10 @@ void splat_rectangle(SplatJob job, SplatView view) {
 void main() {
     uvec4 size_count = push.p.size_count;
     frame.background = push.p.background;
+#ifdef EFFECT_MAPS
+    maps = EffectMaps(packUint2x32(push.p.raster.effect_maps));
+    map_resolution = floatBitsToUint(push.p.background.w) & 0xFFu;  // frame.glsl's low byte
+#endif
     SplatView view = splat_view_rows(push.p.row0, push.p.row1, push.p.row3, push.p.eye_near,
                                      size_count.xy);
     uint index = LINEAR_GROUP * gl_WorkGroupSize.x + gl_LocalInvocationID.x;
@@ -246,6 +277,11 @@ void main() {
         job.ux = subgroupShuffle(mine.ux, k);
         job.uy = subgroupShuffle(mine.uy, k);
         job.inv_radii = subgroupShuffle(mine.inv_radii, k);
+#ifdef EFFECT_SHADOWS
+        job.light_local = subgroupShuffle(mine.light_local, k);
+#else
+        job.light_local = vec4(0.0);
+#endif
         splat_rectangle(job, view);
     }
 }

@@ -8,16 +8,20 @@
 // Everything per frame in push constants (uniform, cheap on a CPU rasterizer; engine:
 // render::splat::ResolveFrame). `background` is where shading.glsl expects it.
 layout(push_constant) uniform Frame {
-    mat4 view_proj;
+    vec4 row0, row1, row3;  // the view-projection's rows, as the splat pass gets them
     vec4 eye_near;
-    vec4 background;
+    vec4 background;        // with effects, w: the effect maps' resolution (u32 bits)
     uvec2 size;
     Visibility vis;
     Instances instances;
     Tiles tiles;     // read by the vertex shader
+    uint64_t effect_maps;   // with effects (the debug attachment's shading), their address
 } frame;
 
 #include "common/shading.glsl"
+#ifdef EFFECT_MAPS
+#include "common/effects.glsl"
+#endif
 
 layout(location = 0) out vec4 out_color;
 #ifdef DEBUG_OUTPUTS
@@ -36,7 +40,8 @@ void main() {
 #else
     uint index = uint(v & 0xFFFFFFFFul) - 1u;
     float depth = uintBitsToFloat(uint(v >> 32));
-    SplatView view = splat_view(frame.view_proj, frame.eye_near, frame.size);
+    SplatView view = splat_view_rows(frame.row0, frame.row1, frame.row3, frame.eye_near,
+                                     frame.size);
     Glyph g = load_glyph(frame.instances, index);
     GlyphRays rays = glyph_rays(g, view.eye);
     vec3 dir = pixel_ray(view, pixel);
@@ -53,7 +58,21 @@ void main() {
     vec3 inv_r = 1.0 / g.radii;
     vec3 n = q * inv_r;  // glyph-frame normal ∝ Λ⁻² p = Λ⁻¹ q
     vec3 view_dir = transpose(g.R) * normalize(dir);
-    out_color = vec4(shade(g.color, normalize(n), -view_dir), 1.0);
+    vec3 color = shade(g.color, normalize(n), -view_dir);
+#ifdef EFFECT_MAPS
+    // As the splat pass shades without the debug attachment (ellipsoid_splat.comp, pack_hit).
+    EffectMaps maps = EffectMaps(frame.effect_maps);
+#ifdef EFFECT_SHADOWS
+    vec4 light = effect_light(maps);
+    vec4 light_local = vec4(transpose(g.R) * light.xyz, light.w);
+#else
+    vec4 light_local = vec4(0.0);
+#endif
+    uint resolution = floatBitsToUint(frame.background.w) & 0xFFu;  // frame.glsl's low byte
+    float f = pipeline_effect_factor(maps, resolution, index, q, normalize(n), light_local);
+    color = distinct_from_background(color * f);
+#endif
+    out_color = vec4(color, 1.0);
     gl_FragDepth = depth;
 #ifdef DEBUG_OUTPUTS
     out_debug = debug_output(normalize(g.R * n), float(steps), max(max(g.radii.x, g.radii.y), g.radii.z));

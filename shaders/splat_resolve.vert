@@ -12,7 +12,7 @@ const uint TILE = 16u;
 // The resolve's push constants (engine: render::splat::ResolveFrame); only `size` and `tiles`
 // are read here.
 layout(push_constant) uniform Frame {
-    mat4 view_proj;
+    vec4 row0, row1, row3;
     vec4 eye_near;
     vec4 background;
     uvec2 size;

@@ -329,7 +329,7 @@ fn srgb_encoding_is_the_transfer_function_of_the_linear_image() {
 /// picture, and other reaches change it again.
 #[test]
 fn effects_options_are_checked() {
-    let cases: [(&[&str], &str); 9] = [
+    let cases: [(&[&str], &str); 10] = [
         (&["--effects", "aa=1"], "samples per silhouette pixel"),
         (&["--effects", "fog"], "unknown effect \"fog\""),
         (&["--effects", "ao,map=1"], "map resolution"),
@@ -351,6 +351,10 @@ fn effects_options_are_checked() {
             "--shadow-reach",
         ),
         (&["--effects", "shadows", "--penumbra", "nan"], "--penumbra"),
+        (
+            &["--effects", "aa,ao", "--method", "splat"],
+            "antialiasing (aa) applies to the sdf and analytic methods, not splat",
+        ),
     ];
     for (k, (extra, needle)) in cases.iter().enumerate() {
         assert_fails_with(&render(GOOD, &format!("effects_bad{k}"), extra), needle);
@@ -379,6 +383,11 @@ fn effects_options_are_checked() {
         ("effects_none", &[][..]),
         ("effects_both", &["--effects", "ao,shadows"][..]),
         ("effects_aa", &["--effects", "aa"][..]),
+        ("effects_splat_none", &["--method", "splat"][..]),
+        (
+            "effects_splat",
+            &["--method", "splat", "--effects", "ao,shadows"][..],
+        ),
         ("effects_all", &["--effects", "aa,ao,shadows"][..]),
         (
             "effects_occlusion",
@@ -401,6 +410,7 @@ fn effects_options_are_checked() {
     assert_ne!(read("effects_none"), read("effects_both"));
     assert_ne!(read("effects_both"), read("effects_reaches"));
     assert_ne!(read("effects_none"), read("effects_aa"));
+    assert_ne!(read("effects_splat_none"), read("effects_splat"));
     // Occlusion culling draws the effects as frustum culling does.
     assert_ne!(read("effects_aa"), read("effects_all"));
     assert_eq!(read("effects_all"), read("effects_occlusion"));

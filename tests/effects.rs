@@ -50,7 +50,7 @@ fn tensor_grid(count: usize) -> Scene {
     scene
 }
 
-/// Each effect alone, with sdf and analytic, against the exact reference: within 2/255 on
+/// Each effect alone, with sdf, analytic and splat, against the exact reference: within 2/255 on
 /// average with the default maps on a tensor grid, and on touching glyphs (whose contacts
 /// need finer maps) within 1.5/255 at map=32, where the coarse default is measurably worse:
 /// the maps' resolution is the approximation, and it converges.
@@ -65,7 +65,7 @@ fn maps_match_the_exact_reference() {
     ] {
         let camera = scene.camera_or_default();
         let mut r = Renderer::new(&ctx, &scene, size).unwrap();
-        for method in ["analytic", "sdf"] {
+        for method in ["analytic", "sdf", "splat"] {
             let method: Method = method.parse().unwrap();
             let without = r.render(method, &camera).unwrap();
             for effect in ["ao", "shadows"] {
@@ -253,9 +253,9 @@ fn orthographic_views_match_the_reference_too() {
 }
 
 /// The extremes with both effects on: needles, disks, tiny and huge glyphs, a huge glyph beside
-/// tiny ones, the eye inside a glyph. No non-finite depth or reference value, and no dark
-/// speckle: no pixel inside a glyph (its 8 neighbours covered too) darkened by the effects
-/// more than 0.15 below every one of its neighbours. The mean error against the exact
+/// tiny ones, the eye inside a glyph (sdf, analytic and splat). No non-finite depth or
+/// reference value, and no dark speckle: no pixel inside a glyph (its 8 neighbours covered
+/// too) darkened by the effects more than 0.15 below every one of its neighbours. The mean error against the exact
 /// reference stays within each case's stated bound (as measured with the default maps, 12:
 /// where glyphs much thinner than their spacing cast sharp shadows on each other, the maps'
 /// resolution is the limit, README "Effects").
@@ -282,7 +282,7 @@ fn extremes_stay_free_of_nan_and_dark_speckles() {
         scene.listed = glyphs;
         scene.camera = Some(camera);
         let mut r = Renderer::new(&ctx, &scene, size).unwrap();
-        for method in ["analytic", "sdf"] {
+        for method in ["analytic", "sdf", "splat"] {
             let method: Method = method.parse().unwrap();
             r.set_effects(&scene, Effects::NONE).unwrap();
             let without = r.render(method, &camera).unwrap();

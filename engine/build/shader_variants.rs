@@ -96,23 +96,35 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
                 vec![("SPLAT_MARCH_SDF", "1"), ("SPLAT_MARCH_BOUND", "2")],
             ),
         ];
+        // Each also with every non-empty subset of the map effects (ao, shadows; no aa).
         for (raster_fragment, march) in marches {
-            let splat = with(&march);
-            add(
-                &[
-                    "ellipsoid_splat.comp",
-                    "splat_resolve.vert",
-                    "splat_resolve.frag",
-                ],
-                splat.clone(),
-            );
-            let mut raster = splat;
-            raster.extend_from_slice(&[
-                ("SPLAT_PARAMS", "1"),
-                ("LISTED_INSTANCES", "1"),
-                ("QUAD_PROXY", "1"),
-            ]);
-            add(&["ellipsoid_quad.vert", raster_fragment], raster);
+            for set in 0..4u32 {
+                let mut splat = with(&march);
+                if set != 0 {
+                    splat.push(("EFFECT_MAPS", "1"));
+                }
+                if set & 1 != 0 {
+                    splat.push(("EFFECT_AO", "1"));
+                }
+                if set & 2 != 0 {
+                    splat.push(("EFFECT_SHADOWS", "1"));
+                }
+                add(
+                    &[
+                        "ellipsoid_splat.comp",
+                        "splat_resolve.vert",
+                        "splat_resolve.frag",
+                    ],
+                    splat.clone(),
+                );
+                let mut raster = splat;
+                raster.extend_from_slice(&[
+                    ("SPLAT_PARAMS", "1"),
+                    ("LISTED_INSTANCES", "1"),
+                    ("QUAD_PROXY", "1"),
+                ]);
+                add(&["ellipsoid_quad.vert", raster_fragment], raster);
+            }
         }
         // The slice underlay (render/underlay.rs).
         add(&["underlay.vert", "underlay.frag"], with(&[]));

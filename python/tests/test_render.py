@@ -93,6 +93,14 @@ def test_effects_match_the_cli(synthetic, cli):
     assert_same_image(image, png, size)
     plain = glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size)
     assert (plain != image).any()
+    # The splat draws the same effects as the raster methods (to rounding).
+    splat = glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="ao,shadows",
+                              light=(0, 1, 0.5), method="splat")
+    analytic = glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size,
+                                 effects="ao,shadows", light=(0, 1, 0.5), method="analytic")
+    assert np.abs(splat.astype(int) - analytic.astype(int)).max() <= 2
+    assert (splat != glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size,
+                                       method="splat")).any()
     reached = glyphmarch.render(
         a["evals"], a["evecs"], AFFINE, size=size, effects="ao,shadows", light=(0, 1, 0.5),
         ao_reach=3, shadow_reach=2, penumbra=2.5,

@@ -135,7 +135,7 @@ vec3 apply_effects(vec3 c, uint glyph, vec3 u, vec3 n) {
 #else
     vec4 light = vec4(0.0);
 #endif
-    float f = pipeline_effect_factor(frame.effect_maps, effect_map_resolution(), glyph, u, n,
+    float f = pipeline_effect_factor(frame_effect_maps(), effect_map_resolution(), glyph, u, n,
                                      light);
     return distinct_from_background(c * f);
 }

@@ -24,9 +24,11 @@ layout(push_constant) uniform Frame {
                       // effect_target_width() as u32 bits
 #ifdef SPLAT_PARAMS
     Instances splat_instances;  // the compute visibility path's records
-    RasterList splat_raster;    // and the glyphs it left to the raster half
+    RasterList splat_raster;    // and the glyphs it left to the raster half (and the maps)
+#if defined(EFFECT_AA)
+#error "the splat's raster half has no antialiasing (render::splat)"
 #endif
-#if defined(EFFECT_MAPS) || defined(EFFECT_AA)
+#elif defined(EFFECT_MAPS) || defined(EFFECT_AA)
     // engine: render::effect_maps::EffectFrameConstants
 #ifdef EFFECT_MAPS
     EffectMaps effect_maps;     // every glyph's AO/shadow map (engine: render::effect_maps)
@@ -40,6 +42,18 @@ layout(push_constant) uniform Frame {
 #endif
 #endif
 } frame;
+
+#ifdef EFFECT_MAPS
+// Every glyph's AO/shadow map: in the push constants, or for the splat's raster half (whose
+// push constants are full) in its list's header.
+EffectMaps frame_effect_maps() {
+#ifdef SPLAT_PARAMS
+    return EffectMaps(packUint2x32(frame.splat_raster.effect_maps));
+#else
+    return frame.effect_maps;
+#endif
+}
+#endif
 
 #if defined(EFFECT_MAPS) || defined(EFFECT_AA)
 // The effect maps' resolution N.

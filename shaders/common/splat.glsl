@@ -24,14 +24,18 @@ layout(buffer_reference, std430, buffer_reference_align = 16) buffer Instances {
 layout(buffer_reference, std430, buffer_reference_align = 8) buffer Visibility {
     uint64_t px[];
 };
-// VkDrawIndexedIndirectCommand for the glyphs too large (or too near) to splat, then their
-// indices: the raster half of the hybrid.
-layout(buffer_reference, std430, buffer_reference_align = 4) buffer RasterList {
+// VkDrawIndexedIndirectCommand for the glyphs too large (or too near) to splat, then the
+// effect maps' address, then their indices: the raster half of the hybrid. (The maps' address
+// rides here because the splat's and the raster half's push constants are full: each reads it
+// once per glyph, not per pixel.)
+layout(buffer_reference, std430, buffer_reference_align = 8) buffer RasterList {
     uint index_count;
     uint instance_count;
     uint first_index;
     int vertex_offset;
     uint first_instance;
+    uint reserved;
+    uvec2 effect_maps;  // device address of the effect maps (engine: render::effect_maps); 0: none
     uint list[];
 };
 // One flag per 16×16-pixel tile: 1 where some splatted glyph's rectangle reaches it (the
@@ -47,7 +51,7 @@ struct SplatPush {
     // (row 3 is (0, 0, 0, 1) there, row 2 the affine depth).
     vec4 row0, row1, row3;
     vec4 eye_near;          // xyz eye (relative to the scene origin), w near plane
-    vec4 background;
+    vec4 background;        // rgb; with effects, w: the effect maps' resolution (u32 bits)
     uvec4 size_count;       // width, height, glyph count, largest splatted area (pixels)
     Instances instances;
     Visibility vis;
@@ -102,10 +106,6 @@ SplatView splat_view_rows(vec4 row0, vec4 row1, vec4 row3, vec4 eye_near, uvec2 
     return v;
 }
 
-SplatView splat_view(mat4 view_proj, vec4 eye_near, uvec2 size) {
-    mat4 t = transpose(view_proj);
-    return splat_view_rows(t[0], t[1], ORTHOGRAPHIC == 1u ? t[2] : t[3], eye_near, size);
-}
 
 // The reversed-Z depth of view depth s, and back.
 float splat_depth(SplatView v, float s) {

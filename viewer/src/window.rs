@@ -375,11 +375,9 @@ impl Viewer {
         renderer.set_culling(self.options.cull)?;
         renderer.set_orientation_labels(self.options.labels)?;
         if self.options.effects.any() {
-            if !Renderer::has_effects(self.controls.method) {
-                return Err(Error::Usage(format!(
-                    "--effects {} applies to the sdf and analytic methods, not {}",
-                    self.options.effects, self.controls.method
-                )));
+            if let Some(why) = Renderer::effects_refusal(self.controls.method, self.options.effects)
+            {
+                return Err(Error::Usage(why));
             }
             renderer.set_effects(&self.options.scene, self.options.effects)?;
         }
@@ -420,11 +418,22 @@ impl Viewer {
         match action {
             Action::Method(m) => {
                 self.controls.method = m;
-                if run.renderer.effects().any() && !Renderer::has_effects(m) {
+                let effects = run.renderer.effects();
+                if !Renderer::supports_effects(m, effects) {
+                    // Keep what the new method has (splat: ao and shadows), drop the rest.
+                    let kept = match Renderer::has_effects(m) {
+                        true => effects.without_aa(),
+                        false => Effects::NONE,
+                    };
                     run.ctx.wait_idle()?;
-                    run.renderer
-                        .set_effects(&self.options.scene, Effects::NONE)?;
-                    eprintln!("effects: off ({m} has none; they apply to sdf and analytic)");
+                    run.renderer.set_effects(&self.options.scene, kept)?;
+                    match kept.any() {
+                        true => eprintln!("effects: {kept} ({m} has no aa)"),
+                        false => eprintln!(
+                            "effects: off ({m} has none; they apply to sdf and analytic, ao \
+                             and shadows also to splat)"
+                        ),
+                    }
                 }
                 run.renderer.prepare(m)?;
                 eprintln!(
@@ -470,7 +479,8 @@ impl Viewer {
             Action::ToggleAo | Action::ToggleShadows | Action::ToggleAntialiasing => {
                 if !Renderer::has_effects(self.controls.method) {
                     eprintln!(
-                        "effects: {} has none (they apply to sdf and analytic)",
+                        "effects: {} has none (they apply to sdf and analytic, ao and shadows \
+                         also to splat)",
                         self.controls.method
                     );
                     return Ok(());
@@ -485,6 +495,10 @@ impl Viewer {
                             None => Some(Effects::DEFAULT_AA_SAMPLES),
                         }
                     }
+                }
+                if let Some(why) = Renderer::effects_refusal(self.controls.method, effects) {
+                    eprintln!("effects: {why}");
+                    return Ok(());
                 }
                 // The maps are rebuilt: frames in flight must be done with the old ones.
                 run.ctx.wait_idle()?;

@@ -492,7 +492,7 @@ pub fn run(
         let mut row = compare(method, &img, &reference, scene.background, &eye_dirs);
         row.method = name.clone();
         row.gpu_ms_p50 = time_method(ctx, &mut renderer, method, &camera, config.timing_frames)?;
-        if matches!(method, Method::Sdf(_) | Method::Analytic(_)) {
+        if Renderer::has_effects(method) {
             // `img` is the method without effects.
             for (effect, factors) in &effect_refs {
                 renderer.set_effects(scene, *effect)?;
@@ -519,11 +519,15 @@ pub fn run(
                 });
                 renderer.set_effects(scene, Effects::NONE)?;
             }
-            if let (Some(samples), Some(reference)) = (config.effects.aa, &aa_reference) {
-                let aa = Effects {
-                    aa: Some(samples),
-                    ..Effects::NONE
-                };
+            let aa = Effects {
+                aa: config.effects.aa,
+                ..Effects::NONE
+            };
+            if let (Some(samples), Some(reference), true) = (
+                config.effects.aa,
+                &aa_reference,
+                Renderer::supports_effects(method, aa),
+            ) {
                 renderer.set_effects(scene, aa)?;
                 let with = renderer.render(method, &camera)?;
                 let (err_255, pixels) = antialiasing::silhouette_error(&with, reference);

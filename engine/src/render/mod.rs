@@ -231,11 +231,10 @@ impl Renderer {
                 }
             })
             .collect();
-        v.extend(
-            self.splats
-                .iter()
-                .map(|p| format!("splat[{}]", p.settings.label())),
-        );
+        v.extend(self.splats.iter().map(|p| match p.effects.any() {
+            false => format!("splat[{}]", p.settings.label()),
+            true => format!("splat[{}, effects {}]", p.settings.label(), p.effects),
+        }));
         if let Some(a) = &self.antialias {
             v.extend(a.pipeline_names());
         }
@@ -359,14 +358,44 @@ impl Renderer {
         spheres
     }
 
-    /// Whether `method` can be drawn with effects (sdf and analytic, box or quad proxies).
+    /// Whether `method` can be drawn with some effect: sdf and analytic (box or quad proxies)
+    /// have all three, splat ambient occlusion and shadows.
     pub fn has_effects(method: Method) -> bool {
-        matches!(method, Method::Sdf(_) | Method::Analytic(_))
+        matches!(
+            method,
+            Method::Sdf(_) | Method::Analytic(_) | Method::Splat(_)
+        )
+    }
+
+    /// Whether `method` can be drawn with all of `effects`.
+    pub fn supports_effects(method: Method, effects: Effects) -> bool {
+        match method {
+            Method::Sdf(_) | Method::Analytic(_) => true,
+            Method::Splat(_) => effects.aa.is_none(),
+            _ => !effects.any(),
+        }
+    }
+
+    /// Why `method` cannot be drawn with `effects` (the error's text), or None where it can.
+    pub fn effects_refusal(method: Method, effects: Effects) -> Option<String> {
+        if Self::supports_effects(method, effects) {
+            return None;
+        }
+        Some(match method {
+            Method::Splat(_) => format!(
+                "--effects {effects}: antialiasing (aa) applies to the sdf and analytic \
+                 methods, not {method} (which has ao and shadows)"
+            ),
+            _ => format!(
+                "--effects {effects} applies to the sdf and analytic methods (ao and shadows \
+                 also to splat), not {method}"
+            ),
+        })
     }
 
     /// The effects `method` is drawn with: the renderer's for the methods that have them.
     fn effects_for(&self, method: Method) -> Effects {
-        match Self::has_effects(method) {
+        match Self::supports_effects(method, self.effects) {
             true => self.effects,
             false => Effects::NONE,
         }
@@ -487,11 +516,11 @@ impl Renderer {
 
     /// Builds what `method` needs, once; nothing for glyph kinds the scene does not have.
     pub fn prepare(&mut self, method: Method) -> Result<()> {
-        if self.ellipsoids.is_some() && self.effects.any() && !Self::has_effects(method) {
-            return Err(crate::error::Error::Usage(format!(
-                "--effects {} applies to the sdf and analytic methods, not {method}",
-                self.effects
-            )));
+        if let (Some(_), Some(why)) = (
+            &self.ellipsoids,
+            Self::effects_refusal(method, self.effects),
+        ) {
+            return Err(crate::error::Error::Usage(why));
         }
         let cone_variant = self.cone_effects(method).shader_variant();
         if self.cones.is_some()
@@ -568,11 +597,17 @@ impl Renderer {
             | Method::Boxes(_)
             | Method::Superquadric { .. } => {}
             Method::Splat(settings) => {
-                if !self.splats.iter().any(|p| p.settings == settings) {
+                let variant = effects.shader_variant();
+                if !self
+                    .splats
+                    .iter()
+                    .any(|p| p.settings == settings && p.effects == variant)
+                {
                     let count = self.glyph_count();
                     let pass = SplatPass::new(
                         &self.ctx,
                         settings,
+                        variant,
                         self.target.attachments,
                         self.size(),
                         count,
@@ -636,11 +671,16 @@ impl Renderer {
         let mut enc = enc.label(&format!("draw {method}"));
         // The compute half of `splat` runs before rendering begins.
         let splat = match method {
-            Method::Splat(settings) => self.splats.iter().find(|p| p.settings == settings),
+            Method::Splat(settings) => {
+                let variant = self.effects_for(method).shader_variant();
+                self.splats
+                    .iter()
+                    .find(|p| p.settings == settings && p.effects == variant)
+            }
             _ => None,
         };
         if let (Some(p), Some(glyphs)) = (splat, &self.ellipsoids) {
-            p.record_compute(&mut enc, &frame, glyphs);
+            p.record_compute(&mut enc, &frame, glyphs, self.effect_maps());
         }
         let occlusion = self
             .occlusion
@@ -792,7 +832,7 @@ impl Renderer {
             } else if method == Method::PolyAuto {
                 self.record_poly_auto(pass, &frame, glyphs, camera, &frustum);
             } else if let Some(p) = splat {
-                p.record_draw(pass, &frame, glyphs);
+                p.record_draw(pass, &frame, glyphs, self.effect_maps());
             }
         }
     }

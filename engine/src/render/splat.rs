@@ -11,8 +11,16 @@
 //!    the same frame as tight quad proxies (one indirect draw), depth-tested against the
 //!    resolved depth. So a zoomed-in view costs what the raster method costs, never much more.
 //!
+//! 4. With ambient occlusion and/or shadows (`--effects ao,shadows`), both halves (and the
+//!    debug attachment's resolve) scale each hit's colour by the glyph's effect map at the hit,
+//!    as the raster methods do (render::effect_maps): the splat shades the hit it keeps, so
+//!    the effects cost one map lookup per splatted pixel test that hits. Antialiasing is not
+//!    drawn for this method (its compute shading would need the glyph ids this pass does not
+//!    keep, and the pass's push constants are full).
+//!
 //! Device memory beyond the 32-byte records: 8 bytes per pixel (visibility buffer), 4 bytes per
-//! glyph for the raster list (only while the method is prepared), 160 bytes of parameters.
+//! glyph for the raster list (only while the method is prepared) after its 32-byte header, 4 bytes
+//! per 16×16-pixel tile.
 
 use std::sync::Arc;
 
@@ -20,12 +28,14 @@ use ash::vk;
 use gpu_allocator::MemoryLocation;
 
 use super::box_proxy::QUAD_INDICES;
+use super::effect_maps::{EffectFrameConstants, EffectMaps};
 use super::instances::{upload_device_local, InstanceBuffer};
 use super::method::{DistanceBound, SplatMarch, SplatSettings};
 use super::target::{Attachments, DEPTH_FORMAT};
 use super::FRONT_FACE;
 use crate::error::{Error, Result};
 use crate::scene::camera::Projection;
+use crate::scene::effects::Effects;
 use crate::scene::FrameConstants;
 use crate::vk::command::{Encoder, RenderPass};
 use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline};
@@ -44,7 +54,7 @@ pub struct SplatPush {
     pub view_proj_rows: [[f32; 4]; 3],
     /// Eye position (world, relative to the scene origin) and the near-plane distance.
     pub eye_near: [f32; 4],
-    /// Background colour (rgb, linear), alpha unused.
+    /// Background colour (rgb, linear); alpha: with effects, the maps' resolution (u32 bits).
     pub background: [f32; 4],
     /// Width, height, glyph count, largest rectangle (pixels) splatted rather than rasterised.
     pub size_count: [u32; 4],
@@ -52,7 +62,8 @@ pub struct SplatPush {
     pub instances: u64,
     /// Device address of the per-pixel visibility buffer (64-bit depth|index words).
     pub visibility: u64,
-    /// Device address of the raster list (indirect command + glyph indices).
+    /// Device address of the raster list (indirect command, the effect maps' address, glyph
+    /// indices).
     pub raster: u64,
     /// One u32 flag per 16×16-pixel tile that a splatted rectangle reaches.
     pub tiles: u64,
@@ -63,13 +74,16 @@ pub struct SplatPush {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct ResolveFrame {
-    view_proj: [[f32; 4]; 4],
+    /// As [`SplatPush::view_proj_rows`] (16 bytes fewer than the matrix: room for the maps).
+    view_proj_rows: [[f32; 4]; 3],
     eye_near: [f32; 4],
     background: [f32; 4],
     size: [u32; 2],
     visibility: u64,
     instances: u64,
     tiles: u64,
+    /// The effect maps (read only by the debug attachment's resolve, which shades), or 0.
+    effect_maps: u64,
 }
 
 /// What the raster half pushes: the usual frame constants, then where its glyphs are (the
@@ -82,7 +96,9 @@ struct SplatFrame {
     raster: u64,
 }
 
-const INDIRECT_BYTES: u64 = 20;
+/// The raster list's header (splat.glsl, `RasterList`): the indirect command, a reserved word
+/// and the effect maps' address.
+const LIST_HEADER_BYTES: u64 = 32;
 
 /// Glyphs per compute work group of the splat (one per invocation: shaders/ellipsoid_splat.comp).
 const GLYPHS_PER_GROUP: u32 = 64;
@@ -92,6 +108,8 @@ const GLYPHS_PER_GROUP: u32 = 64;
 pub struct SplatPass {
     /// The settings this pass was built for.
     pub settings: SplatSettings,
+    /// The effects its shaders apply (a shader variant: ao and shadows, never aa).
+    pub effects: Effects,
     splat: Pipeline,
     resolve: Pipeline,
     raster: Pipeline,
@@ -145,15 +163,22 @@ fn visibility_buffer(ctx: &Arc<Context>, size: (u32, u32)) -> Result<Buffer> {
 }
 
 impl SplatPass {
-    /// The pipelines and buffers for `settings` at a target of `size`, for `projection`.
+    /// The pipelines and buffers for `settings` at a target of `size`, for `projection`, with
+    /// the map `effects` of a shader variant (ambient occlusion, shadows).
     pub fn new(
         ctx: &Arc<Context>,
         settings: SplatSettings,
+        effects: Effects,
         attachments: Attachments,
         size: (u32, u32),
         glyphs: u32,
         projection: Projection,
     ) -> Result<Self> {
+        if effects.aa.is_some() {
+            return Err(Error::Internal(
+                "method splat has no antialiasing (render::splat)".into(),
+            ));
+        }
         let orthographic = projection == Projection::Orthographic;
         if !ctx.info.compute_visibility {
             return Err(Error::MissingFeature(format!(
@@ -162,8 +187,12 @@ impl SplatPass {
                 ctx.info.name
             )));
         }
-        let label = settings.label();
+        let label = match effects.any() {
+            false => settings.label(),
+            true => format!("{}, effects {effects}", settings.label()),
+        };
         let mut defines: Vec<(&str, &str)> = attachments.defines().to_vec();
+        defines.extend(effects.shader_defines());
         if settings.march == SplatMarch::Sdf {
             defines.push(("SPLAT_MARCH_SDF", "1"));
             defines.push((
@@ -254,12 +283,13 @@ impl SplatPass {
         let raster_list = Buffer::new(
             ctx,
             "splat raster list",
-            INDIRECT_BYTES + 4 * glyphs.max(1) as u64,
+            LIST_HEADER_BYTES + 4 * glyphs.max(1) as u64,
             storage_usage() | vk::BufferUsageFlags::INDIRECT_BUFFER,
             MemoryLocation::GpuOnly,
         )?;
         Ok(SplatPass {
             settings,
+            effects,
             splat,
             resolve,
             raster,
@@ -287,15 +317,28 @@ impl SplatPass {
         (8, self.raster_list.size + self.tiles.size)
     }
 
+    /// Rows 0, 1 and 3 (orthographic: 2) of the view-projection matrix.
+    fn view_proj_rows(&self, frame: &FrameConstants) -> [[f32; 4]; 3] {
+        let vp = glam::Mat4::from_cols_array_2d(&frame.view_proj);
+        [
+            vp.row(0).into(),
+            vp.row(1).into(),
+            vp.row(if self.orthographic { 2 } else { 3 }).into(),
+        ]
+    }
+
+    /// `frame` for these shaders: the background's alpha carries the maps' resolution.
+    fn with_effects(&self, frame: &FrameConstants, maps: Option<&EffectMaps>) -> FrameConstants {
+        match maps.filter(|_| self.effects.maps()) {
+            Some(m) => EffectFrameConstants::new(frame, Some(m), None, self.size.0).frame,
+            None => *frame,
+        }
+    }
+
     fn push(&self, frame: &FrameConstants, glyphs: &InstanceBuffer) -> SplatPush {
         let (w, h) = self.size;
-        let vp = glam::Mat4::from_cols_array_2d(&frame.view_proj);
         SplatPush {
-            view_proj_rows: [
-                vp.row(0).into(),
-                vp.row(1).into(),
-                vp.row(if self.orthographic { 2 } else { 3 }).into(),
-            ],
+            view_proj_rows: self.view_proj_rows(frame),
             eye_near: frame.eye_near,
             background: frame.background,
             size_count: [w, h, glyphs.count, self.settings.max_area_px],
@@ -307,12 +350,15 @@ impl SplatPass {
     }
 
     /// The compute half: clear, splat every glyph, list the large ones. Outside rendering.
+    /// `maps`: the effect maps, for a pass built with effects.
     pub fn record_compute(
         &self,
         enc: &mut Encoder<'_>,
         frame: &FrameConstants,
         glyphs: &InstanceBuffer,
+        maps: Option<&EffectMaps>,
     ) {
+        let frame = &self.with_effects(frame, maps);
         use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
         let mut enc = enc.label("splat");
         // The previous frame's passes are done reading these buffers before they are cleared.
@@ -325,8 +371,20 @@ impl SplatPass {
         );
         enc.fill_buffer(&self.visibility, 0);
         enc.fill_buffer(&self.tiles, 0);
-        let indirect: [u32; 5] = [QUAD_INDICES.len() as u32, 0, 0, 0, 0];
-        enc.update_buffer(&self.raster_list, bytemuck::cast_slice(&indirect));
+        let address = maps
+            .filter(|_| self.effects.maps())
+            .map_or(0, |m| m.address());
+        let header: [u32; 8] = [
+            QUAD_INDICES.len() as u32,
+            0,
+            0,
+            0,
+            0,
+            0,
+            address as u32,
+            (address >> 32) as u32,
+        ];
+        enc.update_buffer(&self.raster_list, bytemuck::cast_slice(&header));
         enc.memory_barrier(
             (S::ALL_TRANSFER, A::TRANSFER_WRITE),
             (
@@ -357,15 +415,20 @@ impl SplatPass {
         pass: &mut RenderPass<'_, '_>,
         frame: &FrameConstants,
         glyphs: &InstanceBuffer,
+        maps: Option<&EffectMaps>,
     ) {
+        let frame = &self.with_effects(frame, maps);
         let resolve = ResolveFrame {
-            view_proj: frame.view_proj,
+            view_proj_rows: self.view_proj_rows(frame),
             eye_near: frame.eye_near,
             background: frame.background,
             size: [self.size.0, self.size.1],
             visibility: self.visibility.device_address(),
             instances: glyphs.buffer.device_address(),
             tiles: self.tiles.device_address(),
+            effect_maps: maps
+                .filter(|_| self.effects.maps())
+                .map_or(0, |m| m.address()),
         };
         pass.bind_pipeline(&self.resolve, &resolve)
             .vertices_instanced(6, tile_count(self.size));
