@@ -36,6 +36,13 @@ SplatFrame frame;
 EffectMaps maps;
 uint map_resolution;
 #endif
+#ifdef EFFECT_AA
+#include "common/antialias.glsl"
+// Antialiasing's visibility words (address from the raster list's header): beside its own
+// word (depth ‖ colour) each hit records depth ‖ glyph there, as the raster methods' fragments
+// do, for the silhouette listing and shading that follow (render::antialias).
+AaVisibility aa_vis;
+#endif
 
 layout(push_constant) uniform Push {
     SplatPush p;
@@ -110,10 +117,13 @@ void splat_thin(GlyphRays rays, Glyph g, uint index, SplatView view, ivec2 first
                                         : rays.e;
             float s = thin_glyph_hit(rays, e, dir, q, steps);
             if (s < view.near) continue;
-            uint64_t packed = pack_hit(splat_depth(view, s), q, rays.to_unit * dir,
-                                       1.0 / g.radii, dot(dir, dir), g.color, index,
-                                       light_local);
+            float depth = splat_depth(view, s);
+            uint64_t packed = pack_hit(depth, q, rays.to_unit * dir, 1.0 / g.radii,
+                                       dot(dir, dir), g.color, index, light_local);
             atomicMax(vis.px[px.y * width + px.x], packed);
+#ifdef EFFECT_AA
+            atomicMax(aa_vis.px[px.y * width + px.x], aa_word(depth, index));
+#endif
         }
     }
 }
@@ -245,9 +255,13 @@ void splat_rectangle(SplatJob job, SplatView view) {
         if (s < view.near) continue;
         vec3 dir = ORTHOGRAPHIC == 1u ? view.ray0
                                       : view.ray0 + ndc.x * view.ray_dx + ndc.y * view.ray_dy;
-        uint64_t packed = pack_hit(splat_depth(view, s), o + s * d, d, job.inv_radii,
-                                   dot(dir, dir), color, job.index, job.light_local);
+        float depth = splat_depth(view, s);
+        uint64_t packed = pack_hit(depth, o + s * d, d, job.inv_radii, dot(dir, dir), color,
+                                   job.index, job.light_local);
         atomicMax(vis.px[px.y * width + px.x], packed);
+#ifdef EFFECT_AA
+        atomicMax(aa_vis.px[px.y * width + px.x], aa_word(depth, job.index));
+#endif
     }
 }
 
@@ -257,6 +271,9 @@ void main() {
 #ifdef EFFECT_MAPS
     maps = EffectMaps(packUint2x32(push.p.raster.effect_maps));
     map_resolution = floatBitsToUint(push.p.background.w) & 0xFFu;  // frame.glsl's low byte
+#endif
+#ifdef EFFECT_AA
+    aa_vis = AaVisibility(packUint2x32(push.p.raster.aa_words));
 #endif
     SplatView view = splat_view_rows(push.p.row0, push.p.row1, push.p.row3, push.p.eye_near,
                                      size_count.xy);

@@ -71,7 +71,7 @@ fn scenes() -> Vec<(&'static str, Scene)> {
 
 /// With 8 samples per silhouette pixel the mean error on silhouette pixels is at most a third
 /// of the error without antialiasing (the target), for sdf and analytic, box and quad
-/// proxies, perspective and orthographic; 16 samples come closer than 4.
+/// proxies, and splat, perspective and orthographic; 16 samples come closer than 4.
 #[test]
 fn silhouettes_match_the_supersampled_reference() {
     let ctx = context();
@@ -89,7 +89,7 @@ fn silhouettes_match_the_supersampled_reference() {
                 r.near_plane(&camera),
                 REFERENCE_SIDE,
             );
-            for method in ["analytic", "sdf", "analytic:proxy=box"] {
+            for method in ["analytic", "sdf", "analytic:proxy=box", "splat"] {
                 let method: Method = method.parse().unwrap();
                 r.set_effects(&scene, Effects::NONE).unwrap();
                 let without = r.render(method, &camera).unwrap();
@@ -314,7 +314,7 @@ fn extremes_stay_finite_and_no_worse() {
         let scene = scene_of(glyphs, camera);
         let mut r = Renderer::new(&ctx, &scene, size).unwrap();
         let reference = reference_image(&scene, &camera, size, r.near_plane(&camera), 8);
-        for method in ["analytic", "sdf"] {
+        for method in ["analytic", "sdf", "splat"] {
             let method: Method = method.parse().unwrap();
             r.set_effects(&scene, Effects::NONE).unwrap();
             let without = r.render(method, &camera).unwrap();
@@ -415,7 +415,7 @@ fn cones_are_antialiased_with_the_ellipsoids() {
             );
             let methods = match scene.listed.is_empty() {
                 true => vec!["analytic"],
-                false => vec!["analytic", "sdf"],
+                false => vec!["analytic", "sdf", "splat"],
             };
             for method in methods {
                 let method: Method = method.parse().unwrap();

@@ -329,7 +329,7 @@ fn srgb_encoding_is_the_transfer_function_of_the_linear_image() {
 /// picture, and other reaches change it again.
 #[test]
 fn effects_options_are_checked() {
-    let cases: [(&[&str], &str); 10] = [
+    let cases: [(&[&str], &str); 9] = [
         (&["--effects", "aa=1"], "samples per silhouette pixel"),
         (&["--effects", "fog"], "unknown effect \"fog\""),
         (&["--effects", "ao,map=1"], "map resolution"),
@@ -351,10 +351,6 @@ fn effects_options_are_checked() {
             "--shadow-reach",
         ),
         (&["--effects", "shadows", "--penumbra", "nan"], "--penumbra"),
-        (
-            &["--effects", "aa,ao", "--method", "splat"],
-            "antialiasing (aa) applies to the sdf and analytic methods, not splat",
-        ),
     ];
     for (k, (extra, needle)) in cases.iter().enumerate() {
         assert_fails_with(&render(GOOD, &format!("effects_bad{k}"), extra), needle);
@@ -386,7 +382,7 @@ fn effects_options_are_checked() {
         ("effects_splat_none", &["--method", "splat"][..]),
         (
             "effects_splat",
-            &["--method", "splat", "--effects", "ao,shadows"][..],
+            &["--method", "splat", "--effects", "aa,ao,shadows"][..],
         ),
         ("effects_all", &["--effects", "aa,ao,shadows"][..]),
         (

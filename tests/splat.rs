@@ -221,39 +221,16 @@ fn splat_builds_nothing_for_a_scene_without_ellipsoids() {
     assert_clean(&ctx);
 }
 
-/// Ambient occlusion and shadows in the splat (README, "Effects"): the analytic method's image
-/// with the same effects, in every regime of the hybrid (splatted by the compute pass, by the
-/// raster half at max=1 — each listed glyph reading its own record's map — and mixed), with the
-/// eye among the glyphs, orthographic, and through the debug attachment's resolve (which shades
-/// the pixel itself). The effects change the picture, so a splat that ignored them would fail.
+/// Effects in the splat (README, "Effects"): the analytic method's image with the same
+/// effects, in every regime of the hybrid (splatted by the compute pass, by the raster half at
+/// max=1 — each listed glyph reading its own record's map and recording its own id — and
+/// mixed), with the eye among the glyphs, orthographic, and through the debug attachment's
+/// resolve (which shades the pixel itself); antialiasing with and without the map effects.
+/// The effects change the picture, so a splat that ignored them would fail.
 #[test]
 fn splat_with_effects_draws_the_analytic_image() {
     let scene = grid(1000);
     let camera = scene.camera_or_default();
-    let both = Effects::parse("ao,shadows").unwrap();
-    let color = Attachments::Color;
-    let methods = ["splat", "splat:max=1", "splat:max=150"];
-    check_with(
-        "effects",
-        &scene,
-        &camera,
-        (256, 256),
-        &methods,
-        color,
-        both,
-    );
-    for list in ["ao", "shadows"] {
-        let effects = Effects::parse(list).unwrap();
-        check_with(
-            list,
-            &scene,
-            &camera,
-            (160, 160),
-            &["splat"],
-            color,
-            effects,
-        );
-    }
     let (pivot, _) = scene.bounding_sphere();
     let inside = Camera::new(
         pivot + DVec3::new(0.5, 0.5, 0.5),
@@ -262,81 +239,58 @@ fn splat_with_effects_draws_the_analytic_image() {
         70.0,
     )
     .unwrap();
-    check_with(
-        "effects inside",
-        &scene,
-        &inside,
-        (160, 160),
-        &["splat"],
-        color,
-        both,
-    );
     let ortho = camera.with_projection(Projection::Orthographic);
-    check_with(
-        "effects ortho",
-        &scene,
-        &ortho,
-        (160, 160),
-        &methods,
-        color,
-        both,
-    );
-    let debug = Attachments::ColorAndDebug;
-    check_with(
-        "effects debug",
-        &scene,
-        &camera,
-        (160, 160),
-        &methods,
-        debug,
-        both,
-    );
+    let all = ["splat", "splat:max=1", "splat:max=150"];
+    let (color, debug) = (Attachments::Color, Attachments::ColorAndDebug);
+    let cases: [(&str, &Camera, &[&str], Attachments, &str); 9] = [
+        ("effects", &camera, &all, color, "ao,shadows"),
+        ("ao", &camera, &["splat"], color, "ao"),
+        ("shadows", &camera, &["splat"], color, "shadows"),
+        ("effects inside", &inside, &["splat"], color, "ao,shadows"),
+        ("effects ortho", &ortho, &all, color, "ao,shadows"),
+        ("effects debug", &camera, &all, debug, "ao,shadows"),
+        ("aa", &camera, &all, color, "aa"),
+        ("aa ortho", &ortho, &["splat"], color, "aa"),
+        ("all effects", &camera, &all, color, "aa,ao,shadows"),
+    ];
+    for (name, camera, methods, attachments, list) in cases {
+        let effects = Effects::parse(list).unwrap();
+        check_with(
+            name,
+            &scene,
+            camera,
+            (160, 160),
+            methods,
+            attachments,
+            effects,
+        );
+    }
 
     // The effects do change the splat's picture.
     let ctx = context();
     let mut renderer = Renderer::new(&ctx, &scene, (160, 160)).unwrap();
     let splat: Method = "splat".parse().unwrap();
     let plain = renderer.render(splat, &camera).unwrap();
-    renderer.set_effects(&scene, both).unwrap();
-    let shaded = renderer.render(splat, &camera).unwrap();
-    let changed = (0..plain.rgba.len() / 4)
-        .filter(|&k| plain.rgba[4 * k..4 * k + 3] != shaded.rgba[4 * k..4 * k + 3])
-        .count();
+    let mut changed = |effects: &str| {
+        renderer
+            .set_effects(&scene, Effects::parse(effects).unwrap())
+            .unwrap();
+        let shaded = renderer.render(splat, &camera).unwrap();
+        (0..plain.rgba.len() / 4)
+            .filter(|&k| plain.rgba[4 * k..4 * k + 3] != shaded.rgba[4 * k..4 * k + 3])
+            .count()
+    };
+    let (maps, aa) = (changed("ao,shadows"), changed("aa"));
     let covered = plain
         .coverage(scene.background)
         .iter()
         .filter(|&&c| c)
         .count();
-    assert!(changed > covered / 2, "{changed} of {covered} px changed");
-    assert_clean(&ctx);
-}
-
-/// The splat has no antialiasing: asking for it is an error that says which methods have it
-/// (and that splat has ao and shadows), and nothing is built for it.
-#[test]
-fn splat_refuses_antialiasing_by_name() {
-    let scene = grid(64);
-    let ctx = context();
-    let mut renderer = Renderer::new(&ctx, &scene, (64, 64)).unwrap();
-    renderer
-        .set_effects(&scene, Effects::parse("aa,ao").unwrap())
-        .unwrap();
-    let err = renderer
-        .render("splat".parse().unwrap(), &scene.camera_or_default())
-        .unwrap_err()
-        .to_string();
     assert!(
-        err.contains("antialiasing (aa) applies to the sdf and analytic methods, not splat"),
-        "{err}"
+        maps > covered / 2,
+        "ao,shadows: {maps} of {covered} px changed"
     );
-    assert!(err.contains("has ao and shadows"), "{err}");
-    assert!(
-        renderer
-            .built_pipelines()
-            .iter()
-            .all(|p| !p.starts_with("splat")),
-        "{:?}",
-        renderer.built_pipelines()
-    );
+    // Antialiasing changes the silhouette pixels: many, on a grid at this size.
+    assert!(aa > covered / 10, "aa: {aa} of {covered} px changed");
     assert_clean(&ctx);
 }

@@ -96,11 +96,11 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
                 vec![("SPLAT_MARCH_SDF", "1"), ("SPLAT_MARCH_BOUND", "2")],
             ),
         ];
-        // Each also with every non-empty subset of the map effects (ao, shadows; no aa).
+        // Each also with every non-empty subset of the effects (ao, shadows, aa).
         for (raster_fragment, march) in marches {
-            for set in 0..4u32 {
+            for set in 0..8u32 {
                 let mut splat = with(&march);
-                if set != 0 {
+                if set & 3 != 0 {
                     splat.push(("EFFECT_MAPS", "1"));
                 }
                 if set & 1 != 0 {
@@ -108,6 +108,9 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
                 }
                 if set & 2 != 0 {
                     splat.push(("EFFECT_SHADOWS", "1"));
+                }
+                if set & 4 != 0 {
+                    splat.push(("EFFECT_AA", "1"));
                 }
                 add(
                     &[

@@ -94,10 +94,10 @@ def test_effects_match_the_cli(synthetic, cli):
     plain = glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size)
     assert (plain != image).any()
     # The splat draws the same effects as the raster methods (to rounding).
-    splat = glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="ao,shadows",
-                              light=(0, 1, 0.5), method="splat")
+    splat = glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size,
+                              effects="aa,ao,shadows", light=(0, 1, 0.5), method="splat")
     analytic = glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size,
-                                 effects="ao,shadows", light=(0, 1, 0.5), method="analytic")
+                                 effects="aa,ao,shadows", light=(0, 1, 0.5), method="analytic")
     assert np.abs(splat.astype(int) - analytic.astype(int)).max() <= 2
     assert (splat != glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size,
                                        method="splat")).any()

@@ -146,6 +146,6 @@ vec3 apply_effects(vec3 c, uint glyph, vec3 u, vec3 n) {
 // whatever order the fragments come in (the depth test's own winner: same depth, same order).
 void aa_record(float depth) {
     uvec2 p = uvec2(gl_FragCoord.xy);
-    atomicMax(frame.aa_vis.px[p.y * effect_target_width() + p.x], aa_word(depth, v_glyph));
+    atomicMax(frame_aa_vis().px[p.y * effect_target_width() + p.x], aa_word(depth, v_glyph));
 }
 #endif

@@ -24,10 +24,7 @@ layout(push_constant) uniform Frame {
                       // effect_target_width() as u32 bits
 #ifdef SPLAT_PARAMS
     Instances splat_instances;  // the compute visibility path's records
-    RasterList splat_raster;    // and the glyphs it left to the raster half (and the maps)
-#if defined(EFFECT_AA)
-#error "the splat's raster half has no antialiasing (render::splat)"
-#endif
+    RasterList splat_raster;    // and the glyphs it left to the raster half (and the effects')
 #elif defined(EFFECT_MAPS) || defined(EFFECT_AA)
     // engine: render::effect_maps::EffectFrameConstants
 #ifdef EFFECT_MAPS
@@ -51,6 +48,17 @@ EffectMaps frame_effect_maps() {
     return EffectMaps(packUint2x32(frame.splat_raster.effect_maps));
 #else
     return frame.effect_maps;
+#endif
+}
+#endif
+
+#ifdef EFFECT_AA
+// Antialiasing's visibility words: in the push constants, or in the splat's list header.
+AaVisibility frame_aa_vis() {
+#ifdef SPLAT_PARAMS
+    return AaVisibility(packUint2x32(frame.splat_raster.aa_words));
+#else
+    return frame.aa_vis;
 #endif
 }
 #endif

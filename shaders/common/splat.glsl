@@ -25,9 +25,9 @@ layout(buffer_reference, std430, buffer_reference_align = 8) buffer Visibility {
     uint64_t px[];
 };
 // VkDrawIndexedIndirectCommand for the glyphs too large (or too near) to splat, then the
-// effect maps' address, then their indices: the raster half of the hybrid. (The maps' address
-// rides here because the splat's and the raster half's push constants are full: each reads it
-// once per glyph, not per pixel.)
+// effects' addresses, then their indices: the raster half of the hybrid. (The addresses ride
+// here because the splat's and the raster half's push constants are full: the splat reads
+// them once per invocation.)
 layout(buffer_reference, std430, buffer_reference_align = 8) buffer RasterList {
     uint index_count;
     uint instance_count;
@@ -36,6 +36,7 @@ layout(buffer_reference, std430, buffer_reference_align = 8) buffer RasterList {
     uint first_instance;
     uint reserved;
     uvec2 effect_maps;  // device address of the effect maps (engine: render::effect_maps); 0: none
+    uvec2 aa_words;     // of antialiasing's visibility words (engine: render::antialias); 0: none
     uint list[];
 };
 // One flag per 16×16-pixel tile: 1 where some splatted glyph's rectangle reaches it (the

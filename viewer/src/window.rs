@@ -418,22 +418,11 @@ impl Viewer {
         match action {
             Action::Method(m) => {
                 self.controls.method = m;
-                let effects = run.renderer.effects();
-                if !Renderer::supports_effects(m, effects) {
-                    // Keep what the new method has (splat: ao and shadows), drop the rest.
-                    let kept = match Renderer::has_effects(m) {
-                        true => effects.without_aa(),
-                        false => Effects::NONE,
-                    };
+                if !Renderer::supports_effects(m, run.renderer.effects()) {
                     run.ctx.wait_idle()?;
-                    run.renderer.set_effects(&self.options.scene, kept)?;
-                    match kept.any() {
-                        true => eprintln!("effects: {kept} ({m} has no aa)"),
-                        false => eprintln!(
-                            "effects: off ({m} has none; they apply to sdf and analytic, ao \
-                             and shadows also to splat)"
-                        ),
-                    }
+                    run.renderer
+                        .set_effects(&self.options.scene, Effects::NONE)?;
+                    eprintln!("effects: off ({m} has none; they apply to sdf, analytic and splat)");
                 }
                 run.renderer.prepare(m)?;
                 eprintln!(
@@ -479,8 +468,7 @@ impl Viewer {
             Action::ToggleAo | Action::ToggleShadows | Action::ToggleAntialiasing => {
                 if !Renderer::has_effects(self.controls.method) {
                     eprintln!(
-                        "effects: {} has none (they apply to sdf and analytic, ao and shadows \
-                         also to splat)",
+                        "effects: {} has none (they apply to sdf, analytic and splat)",
                         self.controls.method
                     );
                     return Ok(());
@@ -495,10 +483,6 @@ impl Viewer {
                             None => Some(Effects::DEFAULT_AA_SAMPLES),
                         }
                     }
-                }
-                if let Some(why) = Renderer::effects_refusal(self.controls.method, effects) {
-                    eprintln!("effects: {why}");
-                    return Ok(());
                 }
                 // The maps are rebuilt: frames in flight must be done with the old ones.
                 run.ctx.wait_idle()?;

@@ -358,8 +358,8 @@ impl Renderer {
         spheres
     }
 
-    /// Whether `method` can be drawn with some effect: sdf and analytic (box or quad proxies)
-    /// have all three, splat ambient occlusion and shadows.
+    /// Whether `method` can be drawn with effects: sdf and analytic (box or quad proxies) and
+    /// splat have all three.
     pub fn has_effects(method: Method) -> bool {
         matches!(
             method,
@@ -369,11 +369,7 @@ impl Renderer {
 
     /// Whether `method` can be drawn with all of `effects`.
     pub fn supports_effects(method: Method, effects: Effects) -> bool {
-        match method {
-            Method::Sdf(_) | Method::Analytic(_) => true,
-            Method::Splat(_) => effects.aa.is_none(),
-            _ => !effects.any(),
-        }
+        Self::has_effects(method) || !effects.any()
     }
 
     /// Why `method` cannot be drawn with `effects` (the error's text), or None where it can.
@@ -381,16 +377,9 @@ impl Renderer {
         if Self::supports_effects(method, effects) {
             return None;
         }
-        Some(match method {
-            Method::Splat(_) => format!(
-                "--effects {effects}: antialiasing (aa) applies to the sdf and analytic \
-                 methods, not {method} (which has ao and shadows)"
-            ),
-            _ => format!(
-                "--effects {effects} applies to the sdf and analytic methods (ao and shadows \
-                 also to splat), not {method}"
-            ),
-        })
+        Some(format!(
+            "--effects {effects} applies to the sdf and analytic methods and splat, not {method}"
+        ))
     }
 
     /// The effects `method` is drawn with: the renderer's for the methods that have them.
@@ -670,6 +659,13 @@ impl Renderer {
         let frame = self.frame_constants(camera);
         let mut enc = enc.label(&format!("draw {method}"));
         // The compute half of `splat` runs before rendering begins.
+        let effects = self.frame_effects(method);
+        let antialias = self.antialias.as_ref().filter(|_| effects.aa.is_some());
+        if let Some(aa) = antialias {
+            // The listing and shading passes read what every glyph fragment (and the splat)
+            // recorded: a rendering of its own, then compute, then rendering again.
+            aa.record_clear(&mut enc);
+        }
         let splat = match method {
             Method::Splat(settings) => {
                 let variant = self.effects_for(method).shader_variant();
@@ -680,19 +676,13 @@ impl Renderer {
             _ => None,
         };
         if let (Some(p), Some(glyphs)) = (splat, &self.ellipsoids) {
-            p.record_compute(&mut enc, &frame, glyphs, self.effect_maps());
+            let aa_words = antialias.map(|a| a.visibility_address());
+            p.record_compute(&mut enc, &frame, glyphs, self.effect_maps(), aa_words);
         }
         let occlusion = self
             .occlusion
             .as_ref()
             .filter(|_| self.occlusion_culls(method));
-        let effects = self.frame_effects(method);
-        let antialias = self.antialias.as_ref().filter(|_| effects.aa.is_some());
-        if let Some(aa) = antialias {
-            // The listing and shading passes read what every glyph fragment recorded: a
-            // rendering of its own, then compute, then rendering again.
-            aa.record_clear(&mut enc);
-        }
         let mut pass = if let (Some(occ), Some(glyphs)) = (occlusion, &self.ellipsoids) {
             self.record_occlusion_culled(&mut enc, method, &frame, glyphs, occ, antialias)
         } else {

@@ -13,10 +13,12 @@
 //!
 //! 4. With ambient occlusion and/or shadows (`--effects ao,shadows`), both halves (and the
 //!    debug attachment's resolve) scale each hit's colour by the glyph's effect map at the hit,
-//!    as the raster methods do (render::effect_maps): the splat shades the hit it keeps, so
-//!    the effects cost one map lookup per splatted pixel test that hits. Antialiasing is not
-//!    drawn for this method (its compute shading would need the glyph ids this pass does not
-//!    keep, and the pass's push constants are full).
+//!    as the raster methods do (render::effect_maps): the splat shades every hit it tests, so
+//!    the effects cost one map lookup per splatted pixel test that hits. With antialiasing
+//!    (`aa`) each hit also records (depth ‖ glyph) in antialiasing's visibility words, as the
+//!    raster methods' fragments do, and the silhouette listing and shading follow
+//!    (render::antialias). The effects' addresses ride in the raster list's header: both
+//!    halves' push constants are full.
 //!
 //! Device memory beyond the 32-byte records: 8 bytes per pixel (visibility buffer), 4 bytes per
 //! glyph for the raster list (only while the method is prepared) after its 32-byte header, 4 bytes
@@ -96,9 +98,9 @@ struct SplatFrame {
     raster: u64,
 }
 
-/// The raster list's header (splat.glsl, `RasterList`): the indirect command, a reserved word
-/// and the effect maps' address.
-const LIST_HEADER_BYTES: u64 = 32;
+/// The raster list's header (splat.glsl, `RasterList`): the indirect command, a reserved word,
+/// the effect maps' and the antialiasing words' addresses.
+const LIST_HEADER_BYTES: u64 = 40;
 
 /// Glyphs per compute work group of the splat (one per invocation: shaders/ellipsoid_splat.comp).
 const GLYPHS_PER_GROUP: u32 = 64;
@@ -108,7 +110,7 @@ const GLYPHS_PER_GROUP: u32 = 64;
 pub struct SplatPass {
     /// The settings this pass was built for.
     pub settings: SplatSettings,
-    /// The effects its shaders apply (a shader variant: ao and shadows, never aa).
+    /// The effects its shaders apply (a shader variant).
     pub effects: Effects,
     splat: Pipeline,
     resolve: Pipeline,
@@ -164,7 +166,7 @@ fn visibility_buffer(ctx: &Arc<Context>, size: (u32, u32)) -> Result<Buffer> {
 
 impl SplatPass {
     /// The pipelines and buffers for `settings` at a target of `size`, for `projection`, with
-    /// the map `effects` of a shader variant (ambient occlusion, shadows).
+    /// the `effects` of a shader variant.
     pub fn new(
         ctx: &Arc<Context>,
         settings: SplatSettings,
@@ -174,11 +176,6 @@ impl SplatPass {
         glyphs: u32,
         projection: Projection,
     ) -> Result<Self> {
-        if effects.aa.is_some() {
-            return Err(Error::Internal(
-                "method splat has no antialiasing (render::splat)".into(),
-            ));
-        }
         let orthographic = projection == Projection::Orthographic;
         if !ctx.info.compute_visibility {
             return Err(Error::MissingFeature(format!(
@@ -327,12 +324,18 @@ impl SplatPass {
         ]
     }
 
-    /// `frame` for these shaders: the background's alpha carries the maps' resolution.
+    /// `frame` for these shaders: with effects, the background's alpha carries the maps'
+    /// resolution and the target's width (frame.glsl).
     fn with_effects(&self, frame: &FrameConstants, maps: Option<&EffectMaps>) -> FrameConstants {
-        match maps.filter(|_| self.effects.maps()) {
-            Some(m) => EffectFrameConstants::new(frame, Some(m), None, self.size.0).frame,
-            None => *frame,
+        match self.effects.any() {
+            true => EffectFrameConstants::new(frame, self.maps(maps), None, self.size.0).frame,
+            false => *frame,
         }
+    }
+
+    /// `maps` where this pass reads them.
+    fn maps<'m>(&self, maps: Option<&'m EffectMaps>) -> Option<&'m EffectMaps> {
+        maps.filter(|_| self.effects.maps())
     }
 
     fn push(&self, frame: &FrameConstants, glyphs: &InstanceBuffer) -> SplatPush {
@@ -350,13 +353,15 @@ impl SplatPass {
     }
 
     /// The compute half: clear, splat every glyph, list the large ones. Outside rendering.
-    /// `maps`: the effect maps, for a pass built with effects.
+    /// `maps`: the effect maps, `aa_words` antialiasing's visibility words (cleared before),
+    /// for a pass built with those effects.
     pub fn record_compute(
         &self,
         enc: &mut Encoder<'_>,
         frame: &FrameConstants,
         glyphs: &InstanceBuffer,
         maps: Option<&EffectMaps>,
+        aa_words: Option<u64>,
     ) {
         let frame = &self.with_effects(frame, maps);
         use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
@@ -371,18 +376,19 @@ impl SplatPass {
         );
         enc.fill_buffer(&self.visibility, 0);
         enc.fill_buffer(&self.tiles, 0);
-        let address = maps
-            .filter(|_| self.effects.maps())
-            .map_or(0, |m| m.address());
-        let header: [u32; 8] = [
+        let maps = self.maps(maps).map_or(0, |m| m.address());
+        let aa = aa_words.filter(|_| self.effects.aa.is_some()).unwrap_or(0);
+        let header: [u32; 10] = [
             QUAD_INDICES.len() as u32,
             0,
             0,
             0,
             0,
             0,
-            address as u32,
-            (address >> 32) as u32,
+            maps as u32,
+            (maps >> 32) as u32,
+            aa as u32,
+            (aa >> 32) as u32,
         ];
         enc.update_buffer(&self.raster_list, bytemuck::cast_slice(&header));
         enc.memory_barrier(
@@ -426,9 +432,7 @@ impl SplatPass {
             visibility: self.visibility.device_address(),
             instances: glyphs.buffer.device_address(),
             tiles: self.tiles.device_address(),
-            effect_maps: maps
-                .filter(|_| self.effects.maps())
-                .map_or(0, |m| m.address()),
+            effect_maps: self.maps(maps).map_or(0, |m| m.address()),
         };
         pass.bind_pipeline(&self.resolve, &resolve)
             .vertices_instanced(6, tile_count(self.size));
