@@ -296,14 +296,14 @@ fn bench_with_effects() {
         .args([
             "bench",
             "--methods",
-            "poly100",
+            "boxes",
             "--counts",
             "64",
             "--frames",
             "2",
         ])
         .args(["--effects", "ao", "--quiet", "--out"])
-        .arg(fresh_output_dir("bench-effects-poly"))
+        .arg(fresh_output_dir("bench-effects-boxes"))
         .output()
         .unwrap();
     binary::assert_fails_with(&failing, "applies to the sdf and analytic");

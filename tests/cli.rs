@@ -329,13 +329,17 @@ fn srgb_encoding_is_the_transfer_function_of_the_linear_image() {
 /// picture, and other reaches change it again.
 #[test]
 fn effects_options_are_checked() {
-    let cases: [(&[&str], &str); 9] = [
+    let cases: [(&[&str], &str); 10] = [
         (&["--effects", "aa=1"], "samples per silhouette pixel"),
         (&["--effects", "fog"], "unknown effect \"fog\""),
         (&["--effects", "ao,map=1"], "map resolution"),
         (
-            &["--effects", "ao", "--method", "poly100"],
+            &["--effects", "ao", "--method", "boxes"],
             "applies to the sdf and analytic",
+        ),
+        (
+            &["--effects", "aa", "--method", "poly100"],
+            "polygon glyphs have ao and shadows",
         ),
         (
             &["--effects", "shadows", "--light", "0,0,0"],

@@ -65,7 +65,7 @@ fn maps_match_the_exact_reference() {
     ] {
         let camera = scene.camera_or_default();
         let mut r = Renderer::new(&ctx, &scene, size).unwrap();
-        for method in ["analytic", "sdf", "splat"] {
+        for method in ["analytic", "sdf", "splat", "poly724"] {
             let method: Method = method.parse().unwrap();
             let without = r.render(method, &camera).unwrap();
             for effect in ["ao", "shadows"] {
@@ -210,15 +210,20 @@ fn effects_are_built_only_when_asked_for() {
             r.built_pipelines()
         );
     }
-    // Methods without effects are refused while effects are on, drawn again once they are off.
-    let poly = "poly100".parse().unwrap();
-    assert!(r
-        .render(poly, &camera)
-        .unwrap_err()
-        .to_string()
-        .contains("sdf and analytic"));
+    // Methods without these effects are refused while they are on (the polygons have no
+    // antialiasing, boxes no effect), drawn again once they are off.
+    let (poly, boxes) = ("poly100".parse().unwrap(), "boxes".parse().unwrap());
+    let refusal = |r: &mut Renderer, m| r.render(m, &camera).unwrap_err().to_string();
+    let why = refusal(&mut r, poly);
+    assert!(
+        why.contains("not poly100 (polygon glyphs have ao and shadows)"),
+        "{why}"
+    );
+    let why = refusal(&mut r, boxes);
+    assert!(why.contains("applies to the sdf and analytic"), "{why}");
     r.set_effects(&scene, Effects::NONE).unwrap();
     r.render(poly, &camera).unwrap();
+    r.render(boxes, &camera).unwrap();
     assert_clean(&ctx);
 }
 
@@ -282,7 +287,7 @@ fn extremes_stay_free_of_nan_and_dark_speckles() {
         scene.listed = glyphs;
         scene.camera = Some(camera);
         let mut r = Renderer::new(&ctx, &scene, size).unwrap();
-        for method in ["analytic", "sdf", "splat"] {
+        for method in ["analytic", "sdf", "splat", "poly200"] {
             let method: Method = method.parse().unwrap();
             r.set_effects(&scene, Effects::NONE).unwrap();
             let without = r.render(method, &camera).unwrap();
@@ -300,6 +305,11 @@ fn extremes_stay_free_of_nan_and_dark_speckles() {
                 "{name} {method}: mean {:.2}/255, p99 {:.2}/255 over {n} px, {speckles} speckles",
                 err.mean, err.p99
             );
+            // From inside a glyph the polygons show other glyphs (the one around the eye is
+            // culled as back faces) where the reference shows its inner side: their factors
+            // are of other surfaces, so only finiteness and speckles are checked there.
+            let inside_polygon = name == "eye inside a glyph" && matches!(method, Method::Poly(_));
+            let bound = if inside_polygon { f64::INFINITY } else { bound };
             if n < 40 || err.mean > bound || speckles > 0 {
                 failures.push(format!(
                     "{name} {method}: {n} px, mean {:.2} (bound {bound}), {speckles} speckles",

@@ -166,7 +166,7 @@ fn occlusion_culling_of_a_scene_without_ellipsoids_builds_nothing() {
 /// each listed copy carries its record index, so its effect map and its antialiasing id are
 /// its own; the image is the frustum-culled image with the same effects, bit for bit, in every
 /// view (first frame, jump, steady state, eye inside), for sdf and analytic in box and quad
-/// proxies, and it still culls.
+/// proxies and (ao, shadows) the polygons, and it still culls.
 #[test]
 fn effects_under_occlusion_culling_are_the_unculled_ones() {
     let ctx = context();
@@ -181,7 +181,11 @@ fn effects_under_occlusion_culling_are_the_unculled_ones() {
         let effects = Effects::parse(list).unwrap();
         plain.set_effects(&scene, effects).unwrap();
         culled.set_effects(&scene, effects).unwrap();
-        for name in ["analytic", "sdf", "analytic:proxy=box"] {
+        let polygons = (!list.contains("aa")).then_some("poly100");
+        for name in ["analytic", "sdf", "analytic:proxy=box"]
+            .into_iter()
+            .chain(polygons)
+        {
             let method: Method = name.parse().unwrap();
             let label = format!("{list} {name}");
             culled_somewhere |= views_match(&mut plain, &mut culled, method, &label, &cameras);

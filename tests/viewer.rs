@@ -757,8 +757,9 @@ fn losing_the_display_mid_run_exits_1() {
 }
 
 /// Keys `a` and `h` toggle ambient occlusion and shadows: the window then shows what
-/// `render --effects ao,shadows` draws; switching to a method without effects turns them off
-/// (said on stderr), and `--effects` starts with them. Key `e` toggles antialiasing.
+/// `render --effects ao,shadows` draws; switching to a method without one of them turns that
+/// one off (the polygons: antialiasing; said on stderr), asking a method for an effect it does
+/// not have is refused, and `--effects` starts with them. Key `e` toggles antialiasing.
 #[test]
 fn keys_toggle_effects() {
     let x = Xvfb::start();
@@ -770,7 +771,7 @@ fn keys_toggle_effects() {
         .arg("view")
         .arg(&scene)
         .args(["--method", "sdf", "--size", "320x240"])
-        .args(["--script-keys", "a,h,s,1,a,4,s", "--validation"]);
+        .args(["--script-keys", "a,h,s,e,1,e,h,a,4,s", "--validation"]);
     let stderr = assert_clean_run(&run(cmd));
     assert!(stderr.contains("effects: ao (maps built in"), "{stderr}");
     assert!(
@@ -778,10 +779,18 @@ fn keys_toggle_effects() {
         "{stderr}"
     );
     assert!(
-        stderr.contains("effects: off (poly100 has none"),
+        stderr.contains("effects: aa,ao,shadows (maps built in"),
         "{stderr}"
     );
-    assert!(stderr.contains("effects: poly100 has none"), "{stderr}");
+    assert!(
+        stderr.contains("effects: ao,shadows (poly100 has no aa)"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("not poly100 (polygon glyphs have ao and shadows)"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("effects: none (maps built in"), "{stderr}");
     let with_shot = read_png(&dir.join("glyphmarch-view-000.png"));
     let without_shot = read_png(&dir.join("glyphmarch-view-001.png"));
     let with = render_sdf_320x240(

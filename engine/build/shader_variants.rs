@@ -25,8 +25,21 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
                 out.push((*f, defines.clone()));
             }
         };
-        // Polygon glyphs (render/mesh.rs).
+        // Polygon glyphs (render/mesh.rs), also with each non-empty subset of the map effects
+        // (ao, shadows), drawn whole or from occlusion culling's list.
         add(&["ellipsoid_mesh.vert", "glyph_mesh.frag"], with(&[]));
+        for set in 1..4u32 {
+            let mut maps = with(&[("EFFECT_MAPS", "1")]);
+            if set & 1 != 0 {
+                maps.push(("EFFECT_AO", "1"));
+            }
+            if set & 2 != 0 {
+                maps.push(("EFFECT_SHADOWS", "1"));
+            }
+            add(&["ellipsoid_mesh.vert", "glyph_mesh.frag"], maps.clone());
+            maps.push(("LISTED_ORIGINS", "1"));
+            add(&["ellipsoid_mesh.vert", "glyph_mesh.frag"], maps);
+        }
         // Proxies (render/box_proxy.rs): boxes and tight quads around each glyph.
         let fragments = [
             "ellipsoid_sdf.frag",

@@ -128,7 +128,7 @@ def test_effects_match_the_cli(synthetic, cli):
         glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="aa=1")
     with pytest.raises(glyphmarch.InputError, match="applies to the sdf and analytic"):
         glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="ao",
-                          method="poly100")
+                          method="boxes")
     with pytest.raises(glyphmarch.InputError, match="unknown effect"):
         glyphmarch.render(a["evals"], a["evecs"], AFFINE, size=size, effects="fog")
     with pytest.raises(glyphmarch.InputError, match="ao_reach 0"):

@@ -252,7 +252,8 @@ pub struct EffectsArgs {
     /// again with N shaded samples, default 8; cones included), ao (ambient occlusion by the
     /// neighbouring glyphs), shadows (soft shadows from one directional light), map=N (each
     /// glyph's precomputed map: (N+1)² samples; default 12), or none. For the sdf and analytic
-    /// methods, with any --cull, and for splat.
+    /// methods, with any --cull, and for splat; ao and shadows also for the polygons (polyN,
+    /// polyauto).
     #[arg(long, value_parser = parse_effects)]
     pub effects: Option<glyphmarch::scene::effects::Effects>,
     /// The direction towards the light of --effects shadows, world X,Y,Z (default: the

@@ -418,11 +418,22 @@ impl Viewer {
         match action {
             Action::Method(m) => {
                 self.controls.method = m;
-                if !Renderer::supports_effects(m, run.renderer.effects()) {
+                let effects = run.renderer.effects();
+                if !Renderer::supports_effects(m, effects) {
+                    // Keep what the new method has (the polygons: ao and shadows).
+                    let kept = match Renderer::has_effects(m) {
+                        true => effects.without_aa(),
+                        false => Effects::NONE,
+                    };
                     run.ctx.wait_idle()?;
-                    run.renderer
-                        .set_effects(&self.options.scene, Effects::NONE)?;
-                    eprintln!("effects: off ({m} has none; they apply to sdf, analytic and splat)");
+                    run.renderer.set_effects(&self.options.scene, kept)?;
+                    match kept.any() {
+                        true => eprintln!("effects: {kept} ({m} has no aa)"),
+                        false => eprintln!(
+                            "effects: off ({m} has none; they apply to sdf, analytic and \
+                             splat, ao and shadows also to the polygons)"
+                        ),
+                    }
                 }
                 run.renderer.prepare(m)?;
                 eprintln!(
@@ -468,7 +479,8 @@ impl Viewer {
             Action::ToggleAo | Action::ToggleShadows | Action::ToggleAntialiasing => {
                 if !Renderer::has_effects(self.controls.method) {
                     eprintln!(
-                        "effects: {} has none (they apply to sdf, analytic and splat)",
+                        "effects: {} has none (they apply to sdf, analytic and splat, ao and \
+                         shadows also to the polygons)",
                         self.controls.method
                     );
                     return Ok(());
@@ -483,6 +495,10 @@ impl Viewer {
                             None => Some(Effects::DEFAULT_AA_SAMPLES),
                         }
                     }
+                }
+                if let Some(why) = Renderer::effects_refusal(self.controls.method, effects) {
+                    eprintln!("effects: {why}");
+                    return Ok(());
                 }
                 // The maps are rebuilt: frames in flight must be done with the old ones.
                 run.ctx.wait_idle()?;

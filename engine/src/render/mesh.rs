@@ -1,10 +1,13 @@
 //! Polygon glyphs: one instanced, indexed draw of a shared unit-sphere mesh, with the same
-//! instance records, colours and lighting as the SDF glyphs.
+//! instance records, colours and lighting as the SDF glyphs, and (`--effects ao,shadows`) the
+//! same effect maps: each fragment reads its glyph's map at the interpolated unit-sphere point,
+//! as the SDF glyphs read it at their hit.
 
 use std::sync::Arc;
 
 use ash::vk;
 
+use super::effect_maps::EffectFrameConstants;
 use super::instances::{
     ellipsoid_attributes, ellipsoid_binding, upload_device_local, InstanceBuffer,
 };
@@ -13,6 +16,7 @@ use super::FRONT_FACE;
 use crate::error::{Error, Result};
 use crate::mesh::repulsion_sphere;
 use crate::scene::camera::Projection;
+use crate::scene::effects::Effects;
 use crate::scene::FrameConstants;
 use crate::vk::command::RenderPass;
 use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline};
@@ -24,6 +28,11 @@ pub const SPHERE_SEED: u64 = 2024;
 
 /// The polygon method `polyN`: one repulsion sphere of N vertices, instanced per glyph.
 pub struct MeshPass {
+    /// The map effects its shaders apply (a shader variant: ao, shadows; never aa).
+    pub effects: Effects,
+    /// Drawn from occlusion culling's listed copies, each one's record index in a third vertex
+    /// stream (with effects only).
+    pub listed_origins: bool,
     pipeline: Pipeline,
     vertices: Buffer,
     indices: Buffer,
@@ -33,13 +42,21 @@ pub struct MeshPass {
 }
 
 impl MeshPass {
-    /// The pipeline and sphere buffers for `poly{sphere_vertices}`, shaded for `projection`.
+    /// The pipeline and sphere buffers for `poly{sphere_vertices}`, shaded for `projection`
+    /// with the map `effects`; `listed_origins` as for the proxies (box_proxy::ProxyPass).
     pub fn new(
         ctx: &Arc<Context>,
         sphere_vertices: u32,
         attachments: Attachments,
         projection: Projection,
+        effects: Effects,
+        listed_origins: bool,
     ) -> Result<Self> {
+        if effects.aa.is_some() {
+            return Err(Error::Internal(format!(
+                "poly{sphere_vertices}: polygon glyphs have no antialiasing"
+            )));
+        }
         let sphere = repulsion_sphere(sphere_vertices as usize, SPHERE_SEED)
             .map_err(|e| Error::Internal(format!("poly{sphere_vertices}: {e}")))?;
         // Triangles in vertex-cache order, vertices in first-use order (mesh::vertex_cache).
@@ -49,7 +66,7 @@ impl MeshPass {
             .iter()
             .map(|&old| sphere.vertices[old as usize])
             .collect();
-        let bindings = [
+        let mut bindings = vec![
             vk::VertexInputBindingDescription {
                 binding: 0,
                 stride: 12,
@@ -64,13 +81,39 @@ impl MeshPass {
             offset: 0,
         }];
         attributes.extend(ellipsoid_attributes(1, 1));
+        let mut defines = attachments.defines().to_vec();
+        defines.extend(effects.shader_defines());
+        let listed_origins = listed_origins && effects.any();
+        if listed_origins {
+            defines.push(("LISTED_ORIGINS", "1"));
+            bindings.push(vk::VertexInputBindingDescription {
+                binding: 2,
+                stride: 4,
+                input_rate: vk::VertexInputRate::INSTANCE,
+            });
+            attributes.push(vk::VertexInputAttributeDescription {
+                location: 6,
+                binding: 2,
+                format: vk::Format::R32_UINT,
+                offset: 0,
+            });
+        }
+        let push_constant_size = match effects.any() {
+            true => std::mem::size_of::<EffectFrameConstants>(),
+            false => std::mem::size_of::<FrameConstants>(),
+        } as u32;
+        let name = match (effects.any(), listed_origins) {
+            (false, _) => format!("poly{sphere_vertices} ellipsoids"),
+            (true, false) => format!("poly{sphere_vertices} ellipsoids with {effects}"),
+            (true, true) => format!("poly{sphere_vertices} ellipsoids with {effects}, listed"),
+        };
         let pipeline = Pipeline::graphics(
             ctx,
             &GraphicsPipelineDesc {
-                name: &format!("poly{sphere_vertices} ellipsoids"),
+                name: &name,
                 vertex_shader: "ellipsoid_mesh.vert",
                 fragment_shader: "glyph_mesh.frag",
-                defines: attachments.defines(),
+                defines: &defines,
                 bindings: &bindings,
                 attributes: &attributes,
                 cull: vk::CullModeFlags::BACK,
@@ -78,7 +121,7 @@ impl MeshPass {
                 depth_compare: vk::CompareOp::GREATER,
                 color_formats: attachments.formats(),
                 depth_format: DEPTH_FORMAT,
-                push_constant_size: std::mem::size_of::<FrameConstants>() as u32,
+                push_constant_size,
                 specialization: &[],
                 orthographic: projection == Projection::Orthographic,
                 overlay: false,
@@ -97,6 +140,8 @@ impl MeshPass {
             vk::BufferUsageFlags::INDEX_BUFFER,
         )?;
         Ok(MeshPass {
+            effects,
+            listed_origins,
             pipeline,
             vertices,
             indices,
@@ -105,11 +150,12 @@ impl MeshPass {
         })
     }
 
-    /// Draws the `ranges` (first, count) of `glyphs` inside the target's rendering.
-    pub fn draw(
+    /// Draws the `ranges` (first, count) of `glyphs` inside the target's rendering; `frame`:
+    /// [`FrameConstants`], or with effects [`EffectFrameConstants`].
+    pub fn draw<F: bytemuck::Pod>(
         &self,
         pass: &mut RenderPass<'_, '_>,
-        frame: &FrameConstants,
+        frame: &F,
         glyphs: &InstanceBuffer,
         ranges: &[(u32, u32)],
     ) {
@@ -127,19 +173,26 @@ impl MeshPass {
     }
 
     /// Draws the records in `list` that the indirect command at `args` names (occlusion
-    /// culling's early or late pass).
-    pub fn draw_listed(
+    /// culling's early or late pass); `frame` as in `draw`. A pass built with
+    /// `listed_origins` also reads the records' indices, `origins` (the same slots).
+    pub fn draw_listed<F: bytemuck::Pod>(
         &self,
         pass: &mut RenderPass<'_, '_>,
-        frame: &FrameConstants,
+        frame: &F,
         list: &Buffer,
+        origins: Option<&Buffer>,
         args: (&Buffer, u64),
     ) {
+        let three;
+        let two = [&self.vertices, list];
+        let streams: &[&Buffer] = match origins.filter(|_| self.listed_origins) {
+            Some(origins) => {
+                three = [&self.vertices, list, origins];
+                &three
+            }
+            None => &two,
+        };
         pass.bind_pipeline(&self.pipeline, frame)
-            .indexed_indirect_instanced(
-                &[&self.vertices, list],
-                (&self.indices, vk::IndexType::UINT32),
-                args,
-            );
+            .indexed_indirect_instanced(streams, (&self.indices, vk::IndexType::UINT32), args);
     }
 }

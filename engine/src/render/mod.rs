@@ -89,7 +89,8 @@ pub struct Renderer {
     ellipsoids: Option<InstanceBuffer>,
     cones: Option<InstanceBuffer>,
     proxies: Vec<ProxyPass>,
-    poly: HashMap<u32, MeshPass>,
+    /// The polygon passes by sphere vertices, effects variant and listed origins.
+    poly: HashMap<(u32, Effects, bool), MeshPass>,
     splats: Vec<SplatPass>,
     /// Whether `record` draws the cones (a viewer toggles them).
     show_cones: bool,
@@ -238,9 +239,19 @@ impl Renderer {
         if let Some(a) = &self.antialias {
             v.extend(a.pipeline_names());
         }
-        let mut polys: Vec<u32> = self.poly.keys().copied().collect();
+        let mut polys: Vec<(u32, String)> = self
+            .poly
+            .iter()
+            .map(|(&(n, effects, listed), _)| {
+                let listed = if listed { ", listed" } else { "" };
+                match effects.any() {
+                    false => (n, format!("poly{n}")),
+                    true => (n, format!("poly{n}[effects {effects}{listed}]")),
+                }
+            })
+            .collect();
         polys.sort_unstable();
-        v.extend(polys.into_iter().map(|n| format!("poly{n}")));
+        v.extend(polys.into_iter().map(|(_, name)| name));
         v
     }
 
@@ -358,18 +369,25 @@ impl Renderer {
         spheres
     }
 
-    /// Whether `method` can be drawn with effects: sdf and analytic (box or quad proxies) and
-    /// splat have all three.
+    /// Whether `method` can be drawn with some effect: sdf and analytic (box or quad proxies)
+    /// and splat have all three, the polygon methods ambient occlusion and shadows.
     pub fn has_effects(method: Method) -> bool {
         matches!(
             method,
-            Method::Sdf(_) | Method::Analytic(_) | Method::Splat(_)
+            Method::Sdf(_)
+                | Method::Analytic(_)
+                | Method::Splat(_)
+                | Method::Poly(_)
+                | Method::PolyAuto
         )
     }
 
     /// Whether `method` can be drawn with all of `effects`.
     pub fn supports_effects(method: Method, effects: Effects) -> bool {
-        Self::has_effects(method) || !effects.any()
+        match method {
+            Method::Poly(_) | Method::PolyAuto => effects.aa.is_none(),
+            _ => Self::has_effects(method) || !effects.any(),
+        }
     }
 
     /// Why `method` cannot be drawn with `effects` (the error's text), or None where it can.
@@ -377,9 +395,16 @@ impl Renderer {
         if Self::supports_effects(method, effects) {
             return None;
         }
-        Some(format!(
-            "--effects {effects} applies to the sdf and analytic methods and splat, not {method}"
-        ))
+        Some(match method {
+            Method::Poly(_) | Method::PolyAuto => format!(
+                "--effects {effects}: antialiasing (aa) applies to the sdf, analytic and splat \
+                 methods, not {method} (polygon glyphs have ao and shadows)"
+            ),
+            _ => format!(
+                "--effects {effects} applies to the sdf and analytic methods, splat and the \
+                 polygons (ao and shadows), not {method}"
+            ),
+        })
     }
 
     /// The effects `method` is drawn with: the renderer's for the methods that have them.
@@ -605,22 +630,55 @@ impl Renderer {
                     self.splats.push(pass);
                 }
             }
-            Method::Poly(n) => self.prepare_mesh(n)?,
+            Method::Poly(n) => self.prepare_mesh(n, effects.shader_variant(), listed)?,
             Method::PolyAuto => {
                 for n in POLY_LEVELS {
-                    self.prepare_mesh(n)?;
+                    self.prepare_mesh(n, effects.shader_variant(), false)?;
                 }
             }
         }
         Ok(())
     }
 
-    fn prepare_mesh(&mut self, n: u32) -> Result<()> {
-        if !self.poly.contains_key(&n) {
-            let pass = MeshPass::new(&self.ctx, n, self.target.attachments, self.projection)?;
-            self.poly.insert(n, pass);
+    fn prepare_mesh(&mut self, n: u32, effects: Effects, listed: bool) -> Result<()> {
+        let key = (n, effects, listed && effects.any());
+        if !self.poly.contains_key(&key) {
+            let pass = MeshPass::new(
+                &self.ctx,
+                n,
+                self.target.attachments,
+                self.projection,
+                effects,
+                listed,
+            )?;
+            self.poly.insert(key, pass);
         }
         Ok(())
+    }
+
+    /// The polygon pass of `poly{n}` for the current effects (`listed`: occlusion culling's).
+    fn mesh(&self, n: u32, listed: bool) -> Option<&MeshPass> {
+        let effects = self.effects_for(Method::Poly(n)).shader_variant();
+        self.poly.get(&(n, effects, listed && effects.any()))
+    }
+
+    /// `frame` with the effect maps, for a polygon pass built with effects.
+    fn mesh_draw(
+        &self,
+        mesh: &MeshPass,
+        pass: &mut RenderPass<'_, '_>,
+        frame: &FrameConstants,
+        glyphs: &InstanceBuffer,
+        ranges: &[(u32, u32)],
+    ) {
+        match mesh.effects.any() {
+            true => {
+                let push =
+                    EffectFrameConstants::new(frame, self.effect_maps(), None, self.size().0);
+                mesh.draw(pass, &push, glyphs, ranges);
+            }
+            false => mesh.draw(pass, frame, glyphs, ranges),
+        }
     }
 
     /// Near-plane distance for a camera: a small fraction of the distance to the far side of
@@ -816,8 +874,8 @@ impl Renderer {
                     }
                 }
             } else if let Method::Poly(n) = method {
-                if let Some(p) = self.poly.get(&n) {
-                    p.draw(pass, &frame, glyphs, &ranges);
+                if let Some(p) = self.mesh(n, false) {
+                    self.mesh_draw(p, pass, &frame, glyphs, &ranges);
                 }
             } else if method == Method::PolyAuto {
                 self.record_poly_auto(pass, &frame, glyphs, camera, &frustum);
@@ -853,7 +911,7 @@ impl Renderer {
         let aa_words = aa.map(|a| a.visibility_address());
         let effect_frame = EffectFrameConstants::new(frame, maps, aa_words, self.size().0);
         let mesh = match method {
-            Method::Poly(n) => self.poly.get(&n),
+            Method::Poly(n) => self.mesh(n, true),
             _ => None,
         };
         let index_count = match (proxy, mesh) {
@@ -868,7 +926,10 @@ impl Renderer {
                     p.draw_listed(pass, &effect_frame, &occ.list, occ.origins(), args)
                 }
                 (Some(p), _) => p.draw_listed(pass, frame, &occ.list, None, args),
-                (None, Some(m)) => m.draw_listed(pass, frame, &occ.list, args),
+                (None, Some(m)) if effects.any() => {
+                    m.draw_listed(pass, &effect_frame, &occ.list, occ.origins(), args)
+                }
+                (None, Some(m)) => m.draw_listed(pass, frame, &occ.list, None, args),
                 (None, None) => {}
             }
         };
@@ -907,9 +968,9 @@ impl Renderer {
                 _ => ranges.push((b.first, b.count)),
             }
         }
-        for (n, ranges) in &by_level {
-            if let Some(p) = self.poly.get(n) {
-                p.draw(pass, frame, glyphs, ranges);
+        for (&n, ranges) in &by_level {
+            if let Some(p) = self.mesh(n, false) {
+                self.mesh_draw(p, pass, frame, glyphs, ranges);
             }
         }
     }

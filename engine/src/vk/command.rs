@@ -571,17 +571,18 @@ impl Draws<'_, '_> {
         vertex_buffers: &[&Buffer],
         indices: (&Buffer, vk::IndexType),
     ) {
-        // At most two vertex buffers (mesh vertices + instances): no allocation per draw.
+        // At most three vertex buffers (mesh vertices + instances + occlusion culling's record
+        // indices): no allocation per draw.
         debug_assert!(
-            vertex_buffers.len() <= 2,
+            vertex_buffers.len() <= 3,
             "more vertex buffers than bindings used"
         );
-        let mut raws = [vk::Buffer::null(); 2];
+        let mut raws = [vk::Buffer::null(); 3];
         let n = vertex_buffers.len().min(raws.len());
         for (raw, b) in raws.iter_mut().zip(vertex_buffers) {
             *raw = b.raw;
         }
-        let (raws, offsets) = (&raws[..n], &[0u64; 2][..n]);
+        let (raws, offsets) = (&raws[..n], &[0u64; 3][..n]);
         let Raw { ctx, cmd } = self.raw;
         // SAFETY: recording; the buffers are live and owned by the caller until the frame has
         // finished (vertex and index usage: the engine creates them so).
