@@ -295,9 +295,10 @@ impl Renderer {
     /// asked for at a map resolution every ellipsoid's map is computed, both effects at once,
     /// from `scene`'s glyphs (the scene this renderer was made from) and its light, read the
     /// first time; with no effect nothing is built. Switching between effects whose maps exist
-    /// builds nothing. They apply to the `sdf` and `analytic` methods, with frustum culling
-    /// or none; cones are antialiased with them, and drawn without the map effects (asking
-    /// for those in a scene of cones alone is an error saying so).
+    /// builds nothing. They apply to the `sdf`, `analytic` and `splat` methods, ambient
+    /// occlusion and shadows also to the polygons, with any culling; cones are antialiased
+    /// with them, and drawn without the map effects (asking for those in a scene of cones
+    /// alone is an error saying so).
     pub fn set_effects(&mut self, scene: &Scene, effects: Effects) -> Result<()> {
         if effects.maps() && self.ellipsoids.is_none() && self.cones.is_some() {
             return Err(crate::error::Error::Usage(format!(
