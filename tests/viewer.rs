@@ -771,7 +771,7 @@ fn keys_toggle_effects() {
         .arg("view")
         .arg(&scene)
         .args(["--method", "sdf", "--size", "320x240"])
-        .args(["--script-keys", "a,h,s,e,1,e,h,a,4,s", "--validation"]);
+        .args(["--script-keys", "a,h,s,e,1,e,h,a,4,s,6,a,e", "--validation"]);
     let stderr = assert_clean_run(&run(cmd));
     assert!(stderr.contains("effects: ao (maps built in"), "{stderr}");
     assert!(
@@ -791,6 +791,9 @@ fn keys_toggle_effects() {
         "{stderr}"
     );
     assert!(stderr.contains("effects: none (maps built in"), "{stderr}");
+    // Key 6 is the splat, which has all three.
+    assert!(stderr.contains("method splat; pipelines built"), "{stderr}");
+    assert!(stderr.contains("effects: aa,ao (maps built in"), "{stderr}");
     let with_shot = read_png(&dir.join("glyphmarch-view-000.png"));
     let without_shot = read_png(&dir.join("glyphmarch-view-001.png"));
     let with = render_sdf_320x240(

@@ -49,8 +49,8 @@ pub enum Command {
     /// Render one frame of a scene to a PNG.
     Render(RenderArgs),
     /// Open a window on a scene. Mouse: left drag orbits, right/middle drag pans, wheel zooms.
-    /// Keys: 1-5 method (poly100, poly200, poly724, sdf, analytic), c cones, r auto-rotation,
-    /// s screenshot, Esc quits. The title shows FPS, GPU ms and the glyph count.
+    /// Keys: 1-6 method (poly100, poly200, poly724, sdf, analytic, splat), c cones, r
+    /// auto-rotation, s screenshot, Esc quits. The title shows FPS, GPU ms and the glyph count.
     View(Box<ViewArgs>),
     /// What each method and setting costs and buys: its error against the exact image
     /// (coverage IoU, missing/extra pixels, depth and normal error) beside its GPU frame time;
@@ -463,7 +463,7 @@ pub struct ViewArgs {
     /// given beside it win.
     #[arg(long, value_enum, conflicts_with_all = ["scene", "evals", "tensor", "dtifit"])]
     pub preset: Option<ViewPreset>,
-    /// The method drawn first (keys 1-5 switch), with its settings (default sdf).
+    /// The method drawn first (keys 1-6 switch), with its settings (default sdf).
     #[arg(long)]
     pub method: Option<String>,
     /// Initial window size WxH (default: the scene's `size`, else 512x512).

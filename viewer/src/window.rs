@@ -1,7 +1,7 @@
 //! `glyphmarch view`: a window on the engine (winit), for demos and for looking around.
 //!
 //! Mouse: left drag orbits about the target, right or middle drag pans, the wheel zooms.
-//! Keys: `1`–`5` method (poly100, poly200, poly724, sdf, analytic), `c` cones on/off, `r`
+//! Keys: `1`–`6` method (poly100, poly200, poly724, sdf, analytic, splat), `c` cones on/off, `r`
 //! auto-rotation on/off, `s` screenshot, `Esc` quits. The title shows FPS, GPU ms per frame
 //! (the frame's timestamps) and the glyph count, refreshed twice a second.
 //!
@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use glyphmarch::bench::stats::summarize;
 use glyphmarch::present::{FrameReport, Presenter, Skip};
-use glyphmarch::render::{Proxy, SdfSettings};
+use glyphmarch::render::{Proxy, SdfSettings, SplatSettings};
 use glyphmarch::scene::effects::Effects;
 use glyphmarch::scene::Projection;
 use glyphmarch::vk::surface::{self, PresentMode, Surface};
@@ -131,7 +131,7 @@ pub enum Action {
     Quit,
 }
 
-/// The action of a key by name: `1`–`5`, `c`, `r`, `l`, `o`, `a`, `h`, `e`, `s` (any case),
+/// The action of a key by name: `1`–`6`, `c`, `r`, `l`, `o`, `a`, `h`, `e`, `s` (any case),
 /// `esc`/`escape`.
 pub fn action_for_name(name: &str) -> Option<Action> {
     Some(match name.to_ascii_lowercase().as_str() {
@@ -140,6 +140,7 @@ pub fn action_for_name(name: &str) -> Option<Action> {
         "3" => Action::Method(Method::Poly(724)),
         "4" => Action::Method(Method::Sdf(SdfSettings::default())),
         "5" => Action::Method(Method::Analytic(Proxy::default())),
+        "6" => Action::Method(Method::Splat(SplatSettings::default())),
         "c" => Action::ToggleCones,
         "r" => Action::ToggleRotation,
         "l" => Action::ToggleLabels,
@@ -953,6 +954,10 @@ mod tests {
             action_for_name("5"),
             Some(Action::Method(Method::Analytic(Proxy::default())))
         );
+        assert_eq!(
+            action_for_name("6"),
+            Some(Action::Method(Method::Splat(SplatSettings::default())))
+        );
         assert_eq!(action_for_name("C"), Some(Action::ToggleCones));
         assert_eq!(action_for_name("r"), Some(Action::ToggleRotation));
         assert_eq!(action_for_name("s"), Some(Action::Screenshot));
@@ -963,7 +968,7 @@ mod tests {
             Some(Action::Quit)
         );
         assert_eq!(action_for_key(&Key::Character("x".into())), None);
-        assert_eq!(action_for_name("6"), None);
+        assert_eq!(action_for_name("7"), None);
     }
 
     #[test]
