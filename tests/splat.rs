@@ -165,14 +165,19 @@ fn splat_hybrid_when_zoomed_in_and_with_the_eye_inside() {
     .unwrap();
     check("zoomed", &scene, &near, (256, 256), &["splat"]);
     // The eye among the glyphs: those the near plane cuts are rasterised, the rest splatted.
-    let inside = Camera::new(
+    check("inside", &scene, &inside(&scene), (256, 256), &["splat"]);
+}
+
+/// A camera among the glyphs of `scene`, looking across them.
+fn inside(scene: &Scene) -> Camera {
+    let (pivot, _) = scene.bounding_sphere();
+    Camera::new(
         pivot + DVec3::new(0.5, 0.5, 0.5),
         pivot + DVec3::new(3.0, 1.0, -4.0),
         DVec3::Y,
         70.0,
     )
-    .unwrap();
-    check("inside", &scene, &inside, (256, 256), &["splat"]);
+    .unwrap()
 }
 
 #[test]
@@ -231,14 +236,7 @@ fn splat_builds_nothing_for_a_scene_without_ellipsoids() {
 fn splat_with_effects_draws_the_analytic_image() {
     let scene = grid(1000);
     let camera = scene.camera_or_default();
-    let (pivot, _) = scene.bounding_sphere();
-    let inside = Camera::new(
-        pivot + DVec3::new(0.5, 0.5, 0.5),
-        pivot + DVec3::new(3.0, 1.0, -4.0),
-        DVec3::Y,
-        70.0,
-    )
-    .unwrap();
+    let inside = inside(&scene);
     let ortho = camera.with_projection(Projection::Orthographic);
     let all = ["splat", "splat:max=1", "splat:max=150"];
     let (color, debug) = (Attachments::Color, Attachments::ColorAndDebug);

@@ -4,6 +4,21 @@
 //!
 //! Defines are the switches the GLSL reads (`#ifdef`): each pipeline below lists its own.
 
+/// The map effects' defines (effects.glsl): EFFECT_MAPS with either, and each one's own.
+fn map_defines(ao: bool, shadows: bool) -> Vec<(&'static str, &'static str)> {
+    let mut d = Vec::new();
+    if ao || shadows {
+        d.push(("EFFECT_MAPS", "1"));
+    }
+    if ao {
+        d.push(("EFFECT_AO", "1"));
+    }
+    if shadows {
+        d.push(("EFFECT_SHADOWS", "1"));
+    }
+    d
+}
+
 /// `(file under shaders/, defines)`; duplicates are removed by the caller.
 pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>)> {
     let mut out = Vec::new();
@@ -29,13 +44,7 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
         // (ao, shadows), drawn whole or from occlusion culling's list.
         add(&["ellipsoid_mesh.vert", "glyph_mesh.frag"], with(&[]));
         for set in 1..4u32 {
-            let mut maps = with(&[("EFFECT_MAPS", "1")]);
-            if set & 1 != 0 {
-                maps.push(("EFFECT_AO", "1"));
-            }
-            if set & 2 != 0 {
-                maps.push(("EFFECT_SHADOWS", "1"));
-            }
+            let mut maps = with(&map_defines(set & 1 != 0, set & 2 != 0));
             add(&["ellipsoid_mesh.vert", "glyph_mesh.frag"], maps.clone());
             maps.push(("LISTED_ORIGINS", "1"));
             add(&["ellipsoid_mesh.vert", "glyph_mesh.frag"], maps);
@@ -65,19 +74,8 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
         // (render/antialias.rs) in the sdf and analytic proxies: every non-empty subset of the
         // three (antialiasing's compute passes are listed below).
         for set in 1..8u32 {
-            let (ao, shadows, aa) = (set & 1 != 0, set & 2 != 0, set & 4 != 0);
-            let mut maps: Vec<(&'static str, &'static str)> = Vec::new();
-            if ao || shadows {
-                maps.push(("EFFECT_MAPS", "1"));
-            }
-            if ao {
-                maps.push(("EFFECT_AO", "1"));
-            }
-            if shadows {
-                maps.push(("EFFECT_SHADOWS", "1"));
-            }
-            let mut effects = maps.clone();
-            if aa {
+            let mut effects = map_defines(set & 1 != 0, set & 2 != 0);
+            if set & 4 != 0 {
                 effects.push(("EFFECT_AA", "1"));
             }
             let files = ["ellipsoid_sdf.frag", "ellipsoid_analytic.frag"];
@@ -113,15 +111,7 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
         for (raster_fragment, march) in marches {
             for set in 0..8u32 {
                 let mut splat = with(&march);
-                if set & 3 != 0 {
-                    splat.push(("EFFECT_MAPS", "1"));
-                }
-                if set & 1 != 0 {
-                    splat.push(("EFFECT_AO", "1"));
-                }
-                if set & 2 != 0 {
-                    splat.push(("EFFECT_SHADOWS", "1"));
-                }
+                splat.extend(map_defines(set & 1 != 0, set & 2 != 0));
                 if set & 4 != 0 {
                     splat.push(("EFFECT_AA", "1"));
                 }
@@ -156,16 +146,7 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
     // subset of the map effects it shades with, with and without the scene's cones.
     out.push(("antialias_classify.comp", Vec::new()));
     for set in 0..8u32 {
-        let mut maps: Vec<(&'static str, &'static str)> = Vec::new();
-        if set & 3 != 0 {
-            maps.push(("EFFECT_MAPS", "1"));
-        }
-        if set & 1 != 0 {
-            maps.push(("EFFECT_AO", "1"));
-        }
-        if set & 2 != 0 {
-            maps.push(("EFFECT_SHADOWS", "1"));
-        }
+        let mut maps = map_defines(set & 1 != 0, set & 2 != 0);
         if set & 4 != 0 {
             maps.push(("AA_CONES", "1"));
         }

@@ -11,7 +11,8 @@ use ash::vk;
 
 use super::effect_maps::EffectFrameConstants;
 use super::instances::{
-    cone_attributes, ellipsoid_attributes, ellipsoid_binding, upload_device_local, InstanceBuffer,
+    cone_attributes, ellipsoid_attributes, ellipsoid_binding, record_index_stream,
+    upload_device_local, InstanceBuffer,
 };
 use super::method::{Proxy, SdfSettings};
 use super::spec_constants::{ConeConstants, SdfConstants, SuperquadricConstants};
@@ -20,7 +21,6 @@ use super::FRONT_FACE;
 use crate::error::Result;
 use crate::scene::camera::Projection;
 use crate::scene::effects::Effects;
-use crate::scene::FrameConstants;
 use crate::vk::command::RenderPass;
 use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline};
 use crate::vk::{Buffer, Context};
@@ -172,22 +172,11 @@ impl ProxyPass {
         let listed_origins = listed_origins && effects.any();
         if listed_origins {
             defines.push(("LISTED_ORIGINS", "1"));
-            bindings.push(vk::VertexInputBindingDescription {
-                binding: 1,
-                stride: 4,
-                input_rate: vk::VertexInputRate::INSTANCE,
-            });
-            attributes.push(vk::VertexInputAttributeDescription {
-                location: 5,
-                binding: 1,
-                format: vk::Format::R32_UINT,
-                offset: 0,
-            });
+            let (binding, attribute) = record_index_stream(1, 5);
+            bindings.push(binding);
+            attributes.push(attribute);
         }
-        let push_constant_size = match effects.any() {
-            true => std::mem::size_of::<EffectFrameConstants>(),
-            false => std::mem::size_of::<FrameConstants>(),
-        } as u32;
+        let push_constant_size = EffectFrameConstants::push_size(effects);
         let listed = if listed_origins { ", listed" } else { "" };
         let name = match effects.any() {
             true => format!(
@@ -245,7 +234,8 @@ impl ProxyPass {
     }
 
     /// Draws the `ranges` (first, count) of `glyphs` inside the target's rendering; `frame` is
-    /// a [`FrameConstants`] or, with effects, an [`EffectFrameConstants`].
+    /// a [`FrameConstants`](crate::scene::FrameConstants) or, with effects, an
+    /// [`EffectFrameConstants`].
     pub fn draw<F: bytemuck::Pod>(
         &self,
         pass: &mut RenderPass<'_, '_>,

@@ -54,6 +54,16 @@ pub struct EffectFrameConstants {
 }
 
 impl EffectFrameConstants {
+    /// The push-constant bytes of a glyph pipeline built for `effects`: these with any
+    /// effect, the plain frame constants without.
+    pub fn push_size(effects: Effects) -> u32 {
+        let bytes = match effects.any() {
+            true => std::mem::size_of::<EffectFrameConstants>(),
+            false => std::mem::size_of::<FrameConstants>(),
+        };
+        bytes as u32
+    }
+
     /// `frame` for a target `width` pixels wide, with `maps` and the antialiasing words at
     /// `aa_visibility` (each optional).
     pub fn new(

@@ -224,3 +224,28 @@ pub fn ellipsoid_binding(binding: u32) -> vk::VertexInputBindingDescription {
         input_rate: vk::VertexInputRate::INSTANCE,
     }
 }
+
+/// Occlusion culling's record indices (render::occlusion, `origins`: one u32 per listed copy)
+/// as a per-instance vertex stream at `binding`, read at `location` (`in_record`, with
+/// `LISTED_ORIGINS`).
+pub fn record_index_stream(
+    binding: u32,
+    location: u32,
+) -> (
+    vk::VertexInputBindingDescription,
+    vk::VertexInputAttributeDescription,
+) {
+    (
+        vk::VertexInputBindingDescription {
+            binding,
+            stride: 4,
+            input_rate: vk::VertexInputRate::INSTANCE,
+        },
+        vk::VertexInputAttributeDescription {
+            location,
+            binding,
+            format: vk::Format::R32_UINT,
+            offset: 0,
+        },
+    )
+}

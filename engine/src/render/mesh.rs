@@ -9,7 +9,8 @@ use ash::vk;
 
 use super::effect_maps::EffectFrameConstants;
 use super::instances::{
-    ellipsoid_attributes, ellipsoid_binding, upload_device_local, InstanceBuffer,
+    ellipsoid_attributes, ellipsoid_binding, record_index_stream, upload_device_local,
+    InstanceBuffer,
 };
 use super::target::{Attachments, DEPTH_FORMAT};
 use super::FRONT_FACE;
@@ -17,7 +18,6 @@ use crate::error::{Error, Result};
 use crate::mesh::repulsion_sphere;
 use crate::scene::camera::Projection;
 use crate::scene::effects::Effects;
-use crate::scene::FrameConstants;
 use crate::vk::command::RenderPass;
 use crate::vk::pipeline::{GraphicsPipelineDesc, Pipeline};
 use crate::vk::{Buffer, Context};
@@ -86,22 +86,11 @@ impl MeshPass {
         let listed_origins = listed_origins && effects.any();
         if listed_origins {
             defines.push(("LISTED_ORIGINS", "1"));
-            bindings.push(vk::VertexInputBindingDescription {
-                binding: 2,
-                stride: 4,
-                input_rate: vk::VertexInputRate::INSTANCE,
-            });
-            attributes.push(vk::VertexInputAttributeDescription {
-                location: 6,
-                binding: 2,
-                format: vk::Format::R32_UINT,
-                offset: 0,
-            });
+            let (binding, attribute) = record_index_stream(2, 6);
+            bindings.push(binding);
+            attributes.push(attribute);
         }
-        let push_constant_size = match effects.any() {
-            true => std::mem::size_of::<EffectFrameConstants>(),
-            false => std::mem::size_of::<FrameConstants>(),
-        } as u32;
+        let push_constant_size = EffectFrameConstants::push_size(effects);
         let name = match (effects.any(), listed_origins) {
             (false, _) => format!("poly{sphere_vertices} ellipsoids"),
             (true, false) => format!("poly{sphere_vertices} ellipsoids with {effects}"),
@@ -151,7 +140,7 @@ impl MeshPass {
     }
 
     /// Draws the `ranges` (first, count) of `glyphs` inside the target's rendering; `frame`:
-    /// [`FrameConstants`], or with effects [`EffectFrameConstants`].
+    /// [`FrameConstants`](crate::scene::FrameConstants), or with effects [`EffectFrameConstants`].
     pub fn draw<F: bytemuck::Pod>(
         &self,
         pass: &mut RenderPass<'_, '_>,
