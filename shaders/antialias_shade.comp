@@ -27,18 +27,7 @@ layout(local_size_x = 64) in;
 layout(set = 0, binding = 0, rgba8) uniform writeonly image2D target;
 
 #ifdef AA_CONES
-// One 32-byte cone record (engine: scene::cone::ConeInstance); the rotation words at byte 16.
-struct ConeRecord {
-    vec3 center;
-    float half_size;
-    uint rot_lo;
-    uint rot_hi;
-    float half_angle;
-    uint color;  // RGBA8 unorm
-};
-layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer ConeRecords {
-    ConeRecord c[];
-};
+#include "common/cone.glsl"
 #endif
 
 // engine: render::antialias::ShadePush (128 bytes: the most every device takes).
@@ -127,10 +116,34 @@ Candidate cone_candidate(uint record, vec3 origin, vec3 dir, vec3 step_x, vec3 s
     c.radii = vec3(r.half_size, cos(r.half_angle), sin(r.half_angle));
     c.color = unpackUnorm4x8(r.color).rgb;
 #ifdef EFFECT_SHADOWS
-    c.light_local = vec4(0.0);
+    vec4 light = effect_light(frame.effect_maps);
+    c.light_local = vec4(Rt * light.xyz, light.w);
 #endif
+#ifdef EFFECT_MAPS
+    c.glyph = effect_cone_base(frame.effect_maps) + record;  // its map
+#else
     c.glyph = record | AA_CONE;
+#endif
     return c;
+}
+
+// A cone candidate's shaded colour at its hit q (cone frame) with unit normal n, seen along
+// the ray at offset xy, with its map's effects (cone_sdf.frag).
+vec3 cone_color(Candidate c, vec2 xy, vec3 q, vec3 n, bool cut) {
+    vec3 color = shade(c.color, n, -normalize(c.d + xy.x * c.dx + xy.y * c.dy));
+#ifdef EFFECT_MAPS
+    if (cut) return color;
+#ifdef EFFECT_SHADOWS
+    vec4 light_local = c.light_local;
+#else
+    vec4 light_local = vec4(0.0);
+#endif
+    vec2 e = cone_map_coords(q, c.radii.x, c.radii.yz);
+    float f = pipeline_effect_factor_at(frame.effect_maps, floatBitsToUint(frame.background.w),
+                                        c.glyph, e, n, light_local);
+    color = distinct_from_background(color * f);
+#endif
+    return color;
 }
 
 // The exact first surface of the double cone {|(x, z)| cos θ ≤ |y| sin θ} ∩ [−s, s]³ along the
@@ -138,11 +151,12 @@ Candidate cone_candidate(uint record, vec3 origin, vec3 dir, vec3 step_x, vec3 s
 // f64): the ray's stretch inside the box from the near plane on; its start if that lies in the
 // cone (a cap, or the eye inside), else the first root of the cone's quadric after it. Returns
 // the distance, or -1; n: the unit normal there (cone frame).
-float cone_hit(Candidate c, vec2 xy, out vec3 n) {
+float cone_hit(Candidate c, vec2 xy, out vec3 n, out bool cut) {
     vec3 o = c.o + xy.x * c.ox + xy.y * c.oy;
     vec3 d = c.d + xy.x * c.dx + xy.y * c.dy;
     float hs = c.radii.x;
     n = vec3(0.0);
+    cut = false;
     float t0 = frame.eye_near.w, t1 = 3.4e38;
     int face = -1;
     [[unroll]] for (int k = 0; k < 3; ++k) {
@@ -165,6 +179,7 @@ float cone_hit(Candidate c, vec2 xy, out vec3 n) {
     if (dot(w * p, p) <= 0.0) {
         t = t0;
         n = face >= 0 ? vec3(equal(ivec3(face), ivec3(0, 1, 2))) * sign(p) : -d;
+        cut = face < 0;  // the near plane cuts the solid: no surface, no effects
     } else {
         float qa = dot(w * d, d), qb = 2.0 * dot(w * o, d), qc = dot(w * o, o);
         float disc = qb * qb - 4.0 * qa * qc;
@@ -281,11 +296,12 @@ void shade_pixel(uint pixel, uvec2 size) {
             [[unroll]] for (uint i = 0u; i < AA_SAMPLES; ++i) {
                 vec2 xy = sample_offset(i);
                 vec3 n;
-                float s = cone_hit(c, xy, n);
+                bool cut;
+                float s = cone_hit(c, xy, n, cut);
                 if (s >= 0.0 && s < best[i]) {
                     best[i] = s;
-                    // Cones are shaded without the map effects (cone_sdf.frag).
-                    color[i] = shade(c.color, n, -normalize(c.d + xy.x * c.dx + xy.y * c.dy));
+                    vec3 q = c.o + xy.x * c.ox + xy.y * c.oy + s * (c.d + xy.x * c.dx + xy.y * c.dy);
+                    color[i] = cone_color(c, xy, q, n, cut);
                 }
             }
             continue;

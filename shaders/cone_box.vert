@@ -26,6 +26,12 @@ layout(location = 9) flat out vec2 v_cone;  // cos θ, sin θ
 // Antialiasing's id of the cone (common/antialias.glsl): its record index with AA_CONE set.
 layout(location = 11) flat out uint v_glyph;
 #endif
+#ifdef EFFECT_SHADOWS
+layout(location = 12) flat out vec4 v_light_local;  // the light, cone frame (w: penumbra k)
+#endif
+#ifdef EFFECT_MAPS
+layout(location = 13) flat out uint v_map;  // the cone's effect map (after the ellipsoids')
+#endif
 
 void main() {
     mat3 R = rotation_matrix(unpack_rotation(in_rotation));
@@ -50,7 +56,18 @@ void main() {
 #endif
     v_cone = vec2(cos(in_half_angle), sin(in_half_angle));
 #ifdef GLYPH_INDEX
+#ifdef EFFECT_AA
     v_glyph = uint(gl_InstanceIndex) | AA_CONE;
+#else
+    v_glyph = uint(gl_InstanceIndex);  // unread: the map is v_map
+#endif
+#endif
+#ifdef EFFECT_SHADOWS
+    vec4 light = effect_light(frame_effect_maps());
+    v_light_local = vec4(Rt * light.xyz, light.w);
+#endif
+#ifdef EFFECT_MAPS
+    v_map = effect_cone_base(frame_effect_maps()) + uint(gl_InstanceIndex);
 #endif
     gl_Position = frame.view_proj * vec4(in_center + R * local, 1.0);
 }

@@ -16,6 +16,9 @@ layout(constant_id = 0) const uint MAX_STEPS = 160u;
 layout(constant_id = 1) const float HIT_EPS = 1e-4;   // in units of min(s, s·tan θ)
 
 layout(location = 9) flat in vec2 v_cone;  // cos θ, sin θ
+#ifdef EFFECT_MAPS
+layout(location = 13) flat in uint v_map;  // its effect map (common/effects.glsl)
+#endif
 
 layout(location = 0) out vec4 out_color;
 
@@ -57,7 +60,22 @@ void main() {
         sdf_cone(p + vec3(0, h, 0), s) - sdf_cone(p - vec3(0, h, 0), s),
         sdf_cone(p + vec3(0, 0, h), s) - sdf_cone(p - vec3(0, 0, h), s));
     n = length(n) > 0.0 ? normalize(n) : -ray.dir;
-    out_color = vec4(shade(v_color, n, -ray.dir), 1.0);
+    vec3 color = shade(v_color, n, -ray.dir);
+#ifdef EFFECT_MAPS
+    // Ambient occlusion and shadows from the cone's map at the hit (effects.glsl: cone maps).
+#ifdef EFFECT_SHADOWS
+    vec4 light = v_light_local;
+#else
+    vec4 light = vec4(0.0);
+#endif
+    float f = pipeline_effect_factor_at(frame_effect_maps(), effect_map_resolution(), v_map,
+                                        cone_map_coords(p, s, v_cone), n, light);
+    // Hit where the march starts, inside a box the near plane cuts: the solid's face cut by
+    // the near plane (the eye inside the cone), no surface of it, drawn without effects.
+    bool cut = steps == 1u && v_inside == 1u;
+    if (!cut) color = distinct_from_background(color * f);
+#endif
+    out_color = vec4(color, 1.0);
     float depth = ray_depth(ray, t);
     gl_FragDepth = depth;
 #ifdef EFFECT_AA

@@ -6,13 +6,17 @@
 // midpoint taps along the normal and, per neighbour, SHADOW_SAMPLES samples along the light
 // (denser near the surface) refined by golden-section search around the smallest; the shadow
 // a glyph casts on itself is left to the shaders (exact per pixel). The buffer starts with the
-// light and the penumbra sharpness (EFFECT_MAPS_HEADER words) for the vertex stages.
+// light, the penumbra sharpness and the first cone's map index (EFFECT_MAPS_HEADER words) for
+// the vertex stages. Maps 0 .. cones are the ellipsoids' (instance order), then the cones'; a
+// list entry with CONE_ENTRY set names a cone. A cone's map also holds what its other nappe
+// casts (the cone is not convex; each nappe is).
 // One invocation computes one map vertex and ORs it into the (one or two) words that hold it;
 // the buffer is cleared first.
 #include "common/config.glsl"
 #include "common/glyph.glsl"
 #include "common/splat.glsl"
 #include "common/effects.glsl"
+#include "common/cone.glsl"
 
 layout(local_size_x = 64) in;
 
@@ -25,13 +29,18 @@ layout(buffer_reference, std430, buffer_reference_align = 4) buffer MapsOut {
 
 layout(push_constant) uniform Push {
     Instances instances;
-    Words offsets;     // glyph g's neighbours are list[offsets[g] .. offsets[g + 1]]
+    ConeRecords cones;
+    Words offsets;     // map g's neighbours are list[offsets[g] .. offsets[g + 1]]
     Words list;
     MapsOut maps;
     vec4 light_cap;    // xyz unit direction towards the light, w the distance cap
     vec4 reach;        // x AO reach D, y shadow reach T, z penumbra k
-    uvec4 counts;      // x glyphs, y map resolution N, z effects (1 AO, 2 shadows)
+    uvec4 counts;      // x maps (ellipsoids + cones), y map resolution N, z effects (1 AO, 2
+                       // shadows), w ellipsoids (the first cone's map)
 } push;
+
+// A list entry naming a cone (engine: render::effect_maps::CONE_ENTRY).
+const uint CONE_ENTRY = 0x80000000u;
 
 const uint AO_TAPS = 8u;
 const uint SHADOW_SAMPLES = 24u;
@@ -57,50 +66,99 @@ float segment_distance(vec3 p, vec3 a, vec3 b) {
     return length(p - (a + s * ab));
 }
 
-// Shadow ratio k·d/t of neighbour (rel, R, r) at distance t along the light from p, or 1 where
-// the point is beyond its reach.
-float shadow_ratio(vec3 p, vec3 rel, mat3 Rt, vec3 r, float reach, float t) {
-    vec3 x = p + t * push.light_cap.xyz;
-    if (length(x - rel) > reach) return 1.0;
-    return push.reach.z * glyph_distance(Rt * (x - rel), r) / t;
+// What occludes and shadows a map's points: a glyph (relative to the map's glyph, in its own
+// frame: Rt), its bounding radius grown by the distance cap (`reach`), and its kind: an
+// ellipsoid (shape: its radii), a cone (shape: half-size s, cos θ, sin θ), or one nappe of a
+// cone (the map's own cone's other nappe: +1 the y ≥ 0 one, −1 the other, in `nappe`).
+struct Occluder {
+    vec3 rel;
+    mat3 Rt;
+    vec3 shape;
+    float reach;
+    bool cone;
+    float nappe;  // 0: the whole cone
+};
+
+// Cone distance estimate max(f_C, f_B) (cone_sdf.frag, scene::effects::cone_distance); of one
+// nappe (convex: each term a convex lower bound), max(|(x, z)| cos θ − σy sin θ, −σy, f_B).
+float cone_distance(vec3 y, vec3 shape, float nappe) {
+    float rho = length(y.xz);
+    float fb = length(max(abs(y) - vec3(shape.x), 0.0));
+    if (nappe == 0.0) return max(rho * shape.y - abs(y.y) * shape.z, fb);
+    return max(max(rho * shape.y - nappe * y.y * shape.z, -nappe * y.y), fb);
 }
 
-// (AO factor, S) at map vertex v of glyph `self`.
-vec2 evaluate(uint self, Glyph gi, uint v, uint n, bool want_ao, bool want_shadows) {
-    uint row = n + 1u;
-    vec2 e = vec2(float(v % row), float(v / row)) * (2.0 / float(n)) - 1.0;
-    vec3 u = oct_decode(e);
-    // Positions relative to this glyph's centre (f32 precision where it matters).
-    vec3 p = gi.R * (gi.radii * u);
-    vec3 nrm = normalize(gi.R * (u / gi.radii));
+float occluder_distance(Occluder o, vec3 x) {
+    vec3 y = o.Rt * (x - o.rel);
+    return o.cone ? cone_distance(y, o.shape, o.nappe) : glyph_distance(y, o.shape);
+}
+
+Occluder ellipsoid_occluder(Glyph g, vec3 origin, float cap) {
+    return Occluder(g.center - origin, transpose(g.R), g.radii,
+                    max(max(g.radii.x, g.radii.y), g.radii.z) + cap, false, 0.0);
+}
+
+// A cone record's centre, rotation and shape (s, cos θ, sin θ).
+void load_cone(uint c, out vec3 center, out mat3 R, out vec3 shape) {
+    ConeRecord r = push.cones.c[c];
+    center = r.center;
+    R = rotation_matrix(unpack_rotation(uvec2(r.rot_lo, r.rot_hi)));
+    shape = vec3(r.half_size, cos(r.half_angle), sin(r.half_angle));
+}
+
+// scene::effects::cone_bounding_radius.
+float cone_bound(vec3 shape) {
+    return shape.x * min(1.0 / shape.y, 1.7320508);
+}
+
+// Shadow ratio k·d/t of occluder o at distance t along the light from p, or 1 where the point
+// is beyond its reach.
+float shadow_ratio(vec3 p, Occluder o, float t) {
+    vec3 x = p + t * push.light_cap.xyz;
+    if (length(x - o.rel) > o.reach) return 1.0;
+    return push.reach.z * occluder_distance(o, x) / t;
+}
+
+// (AO factor, S) at point p (relative to the map's glyph's centre) with unit normal nrm, from
+// the map's neighbour list [first, last) and, for a cone, `own`: its other nappe.
+vec2 evaluate(uint first, uint last, vec3 origin, vec3 p, vec3 nrm, bool has_own, Occluder own,
+              bool want_ao, bool want_shadows) {
     float D = push.reach.x, T = push.reach.y, cap = push.light_cap.w;
     float d_tap[AO_TAPS];
     for (uint k = 0u; k < AO_TAPS; ++k) d_tap[k] = cap;
     float s_min = 1.0;
-    uint first = push.offsets.w[self], last = push.offsets.w[self + 1u];
-    for (uint a = first; a < last; ++a) {
-        uint j = push.list.w[a];
-        Glyph gj = load_glyph(push.instances, j);
-        vec3 rel = gj.center - gi.center;
-        float reach = max(max(gj.radii.x, gj.radii.y), gj.radii.z) + cap;
-        mat3 Rt = transpose(gj.R);
-        // The lists hold the other glyphs only: a glyph neither occludes itself (convex) nor
-        // is in its own map's shadow (the shaders compute that exactly per pixel,
-        // effects.glsl: own_shadow).
-        if (want_ao && segment_distance(rel, p, p + D * nrm) <= reach) {
+    uint end = has_own ? last + 1u : last;
+    for (uint a = first; a < end; ++a) {
+        Occluder o = own;
+        if (a < last) {
+            uint j = push.list.w[a];
+            if ((j & CONE_ENTRY) != 0u) {
+                vec3 center, shape;
+                mat3 R;
+                load_cone(j & ~CONE_ENTRY, center, R, shape);
+                o = Occluder(center - origin, transpose(R), shape, cone_bound(shape) + cap, true,
+                             0.0);
+            } else {
+                o = ellipsoid_occluder(load_glyph(push.instances, j), origin, cap);
+            }
+        }
+        // The lists hold the other glyphs only: an ellipsoid neither occludes itself (convex)
+        // nor is in its own map's shadow (the shaders compute that exactly per pixel,
+        // effects.glsl: own_shadow); a cone's own nappe likewise, its other one is `own`.
+        if (want_ao && segment_distance(o.rel, p, p + D * nrm) <= o.reach) {
             for (uint k = 0u; k < AO_TAPS; ++k) {
                 vec3 x = p + (D * (float(k) + 0.5) / float(AO_TAPS)) * nrm;
-                if (length(x - rel) <= reach) {
-                    d_tap[k] = min(d_tap[k], glyph_distance(Rt * (x - rel), gj.radii));
+                if (length(x - o.rel) <= o.reach) {
+                    d_tap[k] = min(d_tap[k], occluder_distance(o, x));
                 }
             }
         }
-        if (want_shadows && segment_distance(rel, p, p + T * push.light_cap.xyz) <= reach) {
+        if (want_shadows && segment_distance(o.rel, p, p + T * push.light_cap.xyz) <= o.reach) {
             float best = 1.0;
             uint best_m = 0u;
             for (uint m = 0u; m < SHADOW_SAMPLES; ++m) {
                 float q = float(m + 1u) / float(SHADOW_SAMPLES);
-                float ratio = shadow_ratio(p, rel, Rt, gj.radii, reach, T * q * q);
+                float ratio = shadow_ratio(p, o, T * q * q);
                 if (ratio < best) {
                     best = ratio;
                     best_m = m;
@@ -114,17 +172,17 @@ vec2 evaluate(uint self, Glyph gi, uint v, uint n, bool want_ao, bool want_shado
                 lo = max(lo, 1e-3 * T / float(SHADOW_SAMPLES * SHADOW_SAMPLES));
                 const float G = 0.381966;
                 float x1 = lo + G * (hi - lo), x2 = hi - G * (hi - lo);
-                float f1 = shadow_ratio(p, rel, Rt, gj.radii, reach, x1);
-                float f2 = shadow_ratio(p, rel, Rt, gj.radii, reach, x2);
+                float f1 = shadow_ratio(p, o, x1);
+                float f2 = shadow_ratio(p, o, x2);
                 for (uint it = 0u; it < REFINE_STEPS; ++it) {
                     if (f1 < f2) {
                         hi = x2; x2 = x1; f2 = f1;
                         x1 = lo + G * (hi - lo);
-                        f1 = shadow_ratio(p, rel, Rt, gj.radii, reach, x1);
+                        f1 = shadow_ratio(p, o, x1);
                     } else {
                         lo = x1; x1 = x2; f1 = f2;
                         x2 = hi - G * (hi - lo);
-                        f2 = shadow_ratio(p, rel, Rt, gj.radii, reach, x2);
+                        f2 = shadow_ratio(p, o, x2);
                     }
                 }
                 best = min(best, min(f1, f2));
@@ -156,8 +214,30 @@ void main() {
     uint v = id % vertices;
     bool want_ao = (push.counts.z & 1u) != 0u;
     bool want_shadows = (push.counts.z & 2u) != 0u;
-    Glyph gi = load_glyph(push.instances, self);
-    vec2 f = evaluate(self, gi, v, n, want_ao, want_shadows);
+    vec2 e = vec2(float(v % row), float(v / row)) * (2.0 / float(n)) - 1.0;
+    // Positions relative to this glyph's centre (f32 precision where it matters).
+    vec3 origin, p, nrm;
+    Occluder own;
+    bool is_cone = self >= push.counts.w;
+    if (is_cone) {
+        mat3 R;
+        vec3 shape, q, m;
+        load_cone(self - push.counts.w, origin, R, shape);
+        cone_map_point(e, shape.x, shape.yz, q, m);
+        p = R * q;
+        nrm = R * m;
+        own = Occluder(vec3(0.0), transpose(R), shape, cone_bound(shape) + push.light_cap.w,
+                       true, e.x < 0.0 ? 1.0 : -1.0);
+    } else {
+        Glyph gi = load_glyph(push.instances, self);
+        vec3 u = oct_decode(e);
+        origin = gi.center;
+        p = gi.R * (gi.radii * u);
+        nrm = normalize(gi.R * (u / gi.radii));
+        own = ellipsoid_occluder(gi, origin, 0.0);
+    }
+    uint first = push.offsets.w[self], last = push.offsets.w[self + 1u];
+    vec2 f = evaluate(first, last, origin, p, nrm, is_cone, own, want_ao, want_shadows);
     uvec2 q = uvec2(round(clamp(f, 0.0, 1.0) * 255.0));
     uint packed = q.x | (q.y << 8u);
     uint i = v % row, j = v / row;
@@ -170,5 +250,6 @@ void main() {
         push.maps.w[1] = floatBitsToUint(push.light_cap.y);
         push.maps.w[2] = floatBitsToUint(push.light_cap.z);
         push.maps.w[3] = floatBitsToUint(push.reach.z);
+        push.maps.w[4] = push.counts.w;
     }
 }

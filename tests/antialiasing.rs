@@ -458,13 +458,20 @@ fn cones_are_antialiased_with_the_ellipsoids() {
                         .all(|p| p.starts_with("cones") || p.contains("antialias")),
                     "{pipelines:?}"
                 );
-                // Ambient occlusion and shadows fall on ellipsoids only: asked for in a scene
-                // of cones alone, an error says so.
-                let err = r
-                    .set_effects(&scene, Effects::parse("aa,ao").unwrap())
-                    .unwrap_err()
-                    .to_string();
-                assert!(err.contains("only cones"), "{err}");
+                // With ambient occlusion too the cones read their maps, in their pass and in
+                // the shading pass (tests/effects.rs: cones_receive_and_cast_the_effects).
+                r.set_effects(&scene, Effects::parse("aa,ao").unwrap())
+                    .unwrap();
+                r.render("analytic".parse().unwrap(), &camera).unwrap();
+                let pipelines = r.built_pipelines();
+                assert!(
+                    pipelines
+                        .iter()
+                        .any(|p| p.starts_with("cones") && p.ends_with("with aa,ao")),
+                    "{pipelines:?}"
+                );
+                r.set_effects(&scene, Effects::parse("aa").unwrap())
+                    .unwrap();
             }
         }
     }

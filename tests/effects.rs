@@ -110,6 +110,160 @@ fn maps_match_the_exact_reference() {
     assert_clean(&ctx);
 }
 
+/// A 4×4×2 field at spacing 1 of uncertainty cones (half-angles 6–35°, variously oriented)
+/// and, with `ellipsoids`, every third voxel an ellipsoid instead.
+fn cone_field(ellipsoids: bool) -> Scene {
+    use glyphmarch::scene::Cone;
+    let mut scene = Scene::from_json(r#"{"glyphs": []}"#).unwrap();
+    let angles = [6.0, 10.0, 15.0, 20.0, 28.0, 35.0];
+    for k in 0..32usize {
+        let c = DVec3::new((k % 4) as f64, ((k / 4) % 4) as f64, (k / 16) as f64);
+        let a = k as f64;
+        let axis = DVec3::new(
+            (1.7 * a).sin(),
+            (0.9 * a + 1.0).cos(),
+            (2.3 * a).sin() + 0.3,
+        );
+        let axes = common::frame_along(axis);
+        let color = Vec3::new(0.9, 0.75, 0.35);
+        if ellipsoids && k % 3 == 0 {
+            scene.listed.push(glyph(
+                c,
+                DQuat::from_mat3(&glam::DMat3::from_cols(axes[0], axes[1], axes[2])),
+                DVec3::new(0.45, 0.25, 0.2),
+            ));
+        } else {
+            scene.cones.push(Cone {
+                center: c,
+                axes,
+                half_angle_deg: angles[k % angles.len()],
+                half_size: 0.38,
+                color,
+            });
+        }
+    }
+    scene.camera = Some(
+        Camera::new(
+            DVec3::new(1.5, -2.5, 4.5),
+            DVec3::new(1.5, 1.5, 0.5),
+            DVec3::Z,
+            40.0,
+        )
+        .unwrap(),
+    );
+    scene.background = [0.0, 0.0, 0.0];
+    scene
+}
+
+/// Cones receive ambient occlusion and shadows (their own maps over their outline and
+/// azimuth) and cast them, on the ellipsoids and on each other, their other nappe on
+/// themselves: against the exact reference with the cones in it, on the cone pixels and on the
+/// ellipsoid pixels apart, in a field of cones and ellipsoids and one of cones alone, with
+/// sdf, analytic and splat for the ellipsoids (the cones are sphere-traced in all). The maps
+/// converge: at map=24 the errors are smaller than at the default 12. With antialiasing too
+/// the cones keep their effects (the shading pass reads their maps).
+#[test]
+fn cones_receive_and_cast_the_effects() {
+    use glyphmarch::accuracy::exact::exact_image;
+    let ctx = context();
+    let size = (96, 96);
+    let mut failures = Vec::new();
+    for (name, scene) in [
+        ("cones and ellipsoids", cone_field(true)),
+        ("cones alone", cone_field(false)),
+    ] {
+        let camera = scene.camera_or_default();
+        let mut r = Renderer::new(&ctx, &scene, size).unwrap();
+        let methods: &[&str] = match scene.listed.is_empty() {
+            true => &["analytic"],
+            false => &["analytic", "sdf", "splat"],
+        };
+        let ellipsoids = scene.ellipsoid_count() as u32;
+        for &method in methods {
+            let method: Method = method.parse().unwrap();
+            r.set_effects(&scene, Effects::NONE).unwrap();
+            let without = r.render(method, &camera).unwrap();
+            let hits = exact_image(&scene, &camera, size, without.near());
+            for effect in ["ao", "shadows"] {
+                let mut means = Vec::new();
+                for map in ["", ",map=24"] {
+                    let effects = Effects::parse(&format!("{effect}{map}")).unwrap();
+                    r.set_effects(&scene, effects).unwrap();
+                    let with = r.render(method, &camera).unwrap();
+                    let factors = factor_image(&scene, &camera, size, without.near(), effects);
+                    // The cones' pixels and the ellipsoids' apart.
+                    let only = |cones: bool| -> Vec<Option<f64>> {
+                        factors
+                            .iter()
+                            .zip(&hits)
+                            .map(|(f, h)| {
+                                f.filter(|_| h.is_some_and(|h| (h.glyph >= ellipsoids) == cones))
+                            })
+                            .collect()
+                    };
+                    let (cone_err, n_cone) =
+                        effect_error(&with, &without, &only(true), scene.background);
+                    let (ell_err, n_ell) =
+                        effect_error(&with, &without, &only(false), scene.background);
+                    let changed = (0..with.rgba.len() / 4)
+                        .filter(|&k| {
+                            hits[k].is_some_and(|h| h.glyph >= ellipsoids)
+                                && with.rgba[4 * k..4 * k + 3] != without.rgba[4 * k..4 * k + 3]
+                        })
+                        .count();
+                    eprintln!(
+                        "{name} {method} {effect}{map}: cones {:.2}/255 (p99 {:.2}) over {n_cone} px, {changed} changed; ellipsoids {:.2}/255 over {n_ell} px",
+                        cone_err.mean, cone_err.p99, ell_err.mean
+                    );
+                    // Measured 6.40 / 3.23 (ao), 2.61 / 1.10 (ao, map=24), 1.44 / 0.97
+                    // (shadows) on the field of both: glyphs this close touch, and the cones'
+                    // rims and tips make sharp contact shading (README, "Effects": cones).
+                    let (cone_bound, ell_bound) = match (effect, map) {
+                        ("ao", "") => (8.0, 4.5),
+                        ("ao", _) => (3.5, 1.6),
+                        _ => (2.0, 1.5),
+                    };
+                    if n_cone < 800 || changed < n_cone / 10 || cone_err.mean > cone_bound {
+                        failures.push(format!("{name} {method} {effect}{map}: cones {n_cone} px, {changed} changed, mean {:.2}", cone_err.mean));
+                    }
+                    if n_ell > 0 && ell_err.mean > ell_bound {
+                        failures.push(format!(
+                            "{name} {method} {effect}{map}: ellipsoids mean {:.2}",
+                            ell_err.mean
+                        ));
+                    }
+                    means.push(cone_err.mean);
+                }
+                if means[1] >= means[0] {
+                    failures.push(format!(
+                        "{name} {method} {effect}: map=24 {means:?} not better"
+                    ));
+                }
+            }
+            // Antialiased, the interior of the cones keeps its effects: the shading pass
+            // shades their silhouettes with their maps, so the image with aa,ao differs from
+            // aa's times the factor only on the edges.
+            let effects = Effects::parse("aa,ao").unwrap();
+            r.set_effects(&scene, Effects::parse("aa").unwrap())
+                .unwrap();
+            let aa = r.render(method, &camera).unwrap();
+            r.set_effects(&scene, effects).unwrap();
+            let aa_ao = r.render(method, &camera).unwrap();
+            let factors = factor_image(&scene, &camera, size, without.near(), effects);
+            let (err, n) = effect_error(&aa_ao, &aa, &factors, scene.background);
+            eprintln!(
+                "{name} {method} aa,ao against aa: {:.2}/255 over {n} px",
+                err.mean
+            );
+            if err.mean > 6.5 {
+                failures.push(format!("{name} {method} aa,ao: mean {:.2}", err.mean));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert_clean(&ctx);
+}
+
 /// The scene's reaches and penumbra (`ao_reach`, `shadow_reach`, `penumbra`) are what the maps
 /// are built with: on the tensor grid with a longer AO reach, a shorter shadow reach and softer
 /// shadows the device still matches the exact reference made with the same settings (within
@@ -182,8 +336,8 @@ fn effects_are_built_only_when_asked_for() {
         .unwrap();
     r.render(sdf, &camera).unwrap();
     let maps = r.effect_maps().expect("maps built");
-    // 32 glyphs × 4 × 5 words (each row's pairs of vertices) + the 4-word header.
-    assert_eq!(maps.bytes(), (32 * 20 + 4) * 4);
+    // 32 glyphs × 4 × 5 words (each row's pairs of vertices) + the 8-word header.
+    assert_eq!(maps.bytes(), (32 * 20 + 8) * 4);
     // The pipeline does not depend on the map's resolution (a push constant).
     assert!(
         r.built_pipelines().iter().any(|p| p.ends_with("with ao")),
@@ -366,4 +520,105 @@ fn dark_speckles(with: &RenderedImage, without: &RenderedImage, background: [f32
         }
     }
     count
+}
+
+/// Cones at the extremes with ambient occlusion and shadows (and antialiasing with both):
+/// half-angles of 0.05° and 89.9° side by side, the same fan at 1e-6 and 1e6, seen along the
+/// axis, the eye inside a wide cone (whose face cut by the near plane is drawn without
+/// effects, in the reference too). Depth and the reference stay finite, no dark speckle, and
+/// the mean error against the exact reference stays within 6/255 (measured with the default
+/// maps: 4.73 for the fan, whose needles are a few pixels wide).
+#[test]
+fn extreme_cones_stay_free_of_nan_and_dark_speckles() {
+    use glyphmarch::scene::Cone;
+    let ctx = context();
+    let size = (64, 64);
+    let color = Vec3::new(0.9, 0.7, 0.4);
+    let cone = |center: DVec3, axis: DVec3, theta: f64, s: f64| Cone {
+        center,
+        axes: common::frame_along(axis),
+        half_angle_deg: theta,
+        half_size: s,
+        color,
+    };
+    let fan = |scale: f64| -> Vec<Cone> {
+        [0.05, 3.0, 30.0, 89.9]
+            .iter()
+            .enumerate()
+            .map(|(k, &theta)| {
+                let c = DVec3::new(k as f64 * 1.5 - 2.25, 0.2 * k as f64 - 0.3, 0.0) * scale;
+                let axis = DVec3::new(0.3 + 0.2 * k as f64, 1.0, 0.4 - 0.3 * k as f64);
+                cone(c, axis, theta, 0.5 * scale)
+            })
+            .collect()
+    };
+    let cam = |eye: DVec3, target: DVec3| Camera::new(eye, target, DVec3::Y, 40.0).unwrap();
+    let cases: Vec<(&str, Vec<Cone>, Camera)> = vec![
+        ("fan", fan(1.0), cam(DVec3::new(0.5, 1.0, 5.5), DVec3::ZERO)),
+        (
+            "tiny",
+            fan(1e-6),
+            cam(DVec3::new(0.5, 1.0, 5.5) * 1e-6, DVec3::ZERO),
+        ),
+        (
+            "huge",
+            fan(1e6),
+            cam(DVec3::new(0.5, 1.0, 5.5) * 1e6, DVec3::ZERO),
+        ),
+        (
+            "along the axis",
+            vec![cone(DVec3::ZERO, DVec3::Z, 25.0, 1.0)],
+            cam(DVec3::new(0.0, 0.0, 5.0), DVec3::ZERO),
+        ),
+        (
+            "eye inside",
+            vec![cone(DVec3::ZERO, DVec3::Z, 60.0, 3.0)],
+            cam(DVec3::new(0.0, 0.1, 2.0), DVec3::new(0.3, 0.0, -1.0)),
+        ),
+    ];
+    let effects = Effects::parse("ao,shadows").unwrap();
+    let mut failures = Vec::new();
+    for (name, cones, camera) in cases {
+        let mut scene = Scene::from_json(r#"{"glyphs": []}"#).unwrap();
+        scene.cones = cones;
+        scene.camera = Some(camera);
+        scene.background = [0.1, 0.1, 0.12];
+        let mut r = Renderer::new(&ctx, &scene, size).unwrap();
+        let method: Method = "analytic".parse().unwrap();
+        let without = r.render(method, &camera).unwrap();
+        let factors = factor_image(&scene, &camera, size, without.near(), effects);
+        assert!(
+            factors.iter().flatten().all(|f| (0.0..=1.0).contains(f)),
+            "{name}: reference factors"
+        );
+        for list in ["ao,shadows", "aa,ao,shadows"] {
+            r.set_effects(&scene, Effects::parse(list).unwrap())
+                .unwrap();
+            let with = r.render(method, &camera).unwrap();
+            r.set_effects(&scene, Effects::NONE).unwrap();
+            assert!(with.depth.iter().all(|d| d.is_finite()), "{name}: depth");
+            let (err, n) = effect_error(&with, &without, &factors, scene.background);
+            let speckles = dark_speckles(&with, &without, scene.background);
+            eprintln!(
+                "cones {name} {list}: mean {:.2}/255, p99 {:.2}/255 over {n} px, {speckles} \
+                 speckles",
+                err.mean, err.p99
+            );
+            // Antialiased, thin cones are all silhouette, blended where the reference casts
+            // one ray per pixel: only finiteness and speckles are checked there.
+            let bound = if list.starts_with("aa") {
+                f64::INFINITY
+            } else {
+                6.0
+            };
+            if n < 40 || err.mean > bound || speckles > 0 {
+                failures.push(format!(
+                    "cones {name} {list}: {n} px, mean {:.2}, {speckles} speckles",
+                    err.mean
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert_clean(&ctx);
 }

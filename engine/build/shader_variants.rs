@@ -65,11 +65,15 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
             with(&[("QUAD_PROXY", "1"), ("QUAD_BOUNDS_BOX", "1")]),
         );
         add(&["cone_box.vert", "cone_sdf.frag"], with(&[]));
-        // Cones recording their ids for antialiasing (render/antialias.rs).
-        add(
-            &["cone_box.vert", "cone_sdf.frag"],
-            with(&[("EFFECT_AA", "1")]),
-        );
+        // Cones with every non-empty subset of the effects: their maps (render/effect_maps.rs)
+        // and recording their ids for antialiasing (render/antialias.rs).
+        for set in 1..8u32 {
+            let mut effects = map_defines(set & 1 != 0, set & 2 != 0);
+            if set & 4 != 0 {
+                effects.push(("EFFECT_AA", "1"));
+            }
+            add(&["cone_box.vert", "cone_sdf.frag"], with(&effects));
+        }
         // Ambient occlusion and shadows (render/effect_maps.rs) and antialiasing
         // (render/antialias.rs) in the sdf and analytic proxies: every non-empty subset of the
         // three (antialiasing's compute passes are listed below).

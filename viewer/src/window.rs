@@ -505,8 +505,7 @@ impl Viewer {
                 run.ctx.wait_idle()?;
                 let start = std::time::Instant::now();
                 match run.renderer.set_effects(&self.options.scene, effects) {
-                    // Not for this scene (ambient occlusion in a scene of cones alone): say
-                    // so and keep drawing as before.
+                    // An effect refused for this scene: say so and keep drawing as before.
                     Err(glyphmarch::Error::Usage(why)) => {
                         eprintln!("effects: {why}");
                         return Ok(());

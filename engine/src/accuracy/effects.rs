@@ -2,7 +2,8 @@
 //! `scene::effects` defines them, evaluated at the exact hit of every pixel by dense sampling
 //! (AO: 512 midpoint taps along the normal; shadows: 4,096 samples along the light, denser
 //! near the surface, then golden-section search around the smallest), over every glyph in
-//! reach (a uniform grid, no neighbour lists). The device's maps are judged against it.
+//! reach, ellipsoids and cones (a uniform grid, no neighbour lists). The device's maps are
+//! judged against it.
 
 use glam::DVec3;
 
@@ -10,36 +11,106 @@ use super::exact::{exact_image, normal, ExactHit};
 use super::MeanP99;
 use crate::bench::stats::summarize;
 use crate::render::RenderedImage;
-use crate::scene::effects::{ellipsoid_distance, EffectParams, Effects, SHADOW_STRENGTH};
+use crate::scene::effects::{
+    cone_bounding_radius, cone_distance, cone_normal, ellipsoid_distance, EffectParams, Effects,
+    SHADOW_STRENGTH,
+};
 use crate::scene::glyph_grid::GlyphGrid;
-use crate::scene::{Camera, Ellipsoid, Scene};
+use crate::scene::{Camera, Cone, Ellipsoid, Scene};
 
 const AO_TAPS: usize = 512;
 const SHADOW_SAMPLES: usize = 4096;
 const REFINE_STEPS: usize = 40;
 
-/// The scene's ellipsoids, indexed for the effects' distance queries.
+/// A cone in the frame its distance estimate is written in (y: the axis).
+struct ConeFrame {
+    center: DVec3,
+    /// Local x, y (the axis), z in world coordinates.
+    frame: [DVec3; 3],
+    half_size: f64,
+    cos_sin: (f64, f64),
+}
+
+impl ConeFrame {
+    fn new(c: &Cone) -> Self {
+        let th = c.half_angle_deg.to_radians();
+        ConeFrame {
+            center: c.center,
+            frame: [c.axes[1], c.axes[0], c.axes[2]],
+            half_size: c.half_size,
+            cos_sin: (th.cos(), th.sin()),
+        }
+    }
+
+    fn local(&self, x: DVec3) -> DVec3 {
+        let v = x - self.center;
+        DVec3::new(
+            v.dot(self.frame[0]),
+            v.dot(self.frame[1]),
+            v.dot(self.frame[2]),
+        )
+    }
+
+    fn distance(&self, x: DVec3) -> f64 {
+        cone_distance(self.local(x), self.half_size, self.cos_sin)
+    }
+
+    /// Whether `p` lies strictly inside the solid (the face the near plane cuts when the eye
+    /// is inside the cone), not on its surface.
+    fn interior(&self, p: DVec3) -> bool {
+        let y = self.local(p);
+        let (cos, sin) = self.cos_sin;
+        let tol = 1e-9 * self.half_size;
+        let fc = (y.x * y.x + y.z * y.z).sqrt() * cos - y.y.abs() * sin;
+        fc < -tol && y.abs().max_element() < self.half_size - tol
+    }
+
+    fn normal(&self, p: DVec3) -> DVec3 {
+        let n = cone_normal(self.local(p), self.half_size, self.cos_sin);
+        self.frame[0] * n.x + self.frame[1] * n.y + self.frame[2] * n.z
+    }
+}
+
+/// The scene's ellipsoids and cones (glyph indices: ellipsoids first, then cones, as
+/// `ExactHit::glyph`), indexed for the effects' distance queries.
 pub struct EffectScene {
     glyphs: Vec<Ellipsoid>,
+    cones: Vec<ConeFrame>,
     grid: GlyphGrid,
     params: EffectParams,
 }
 
 impl EffectScene {
-    /// The ellipsoids of `scene` (scene order) with its effect parameters.
+    /// The ellipsoids and cones of `scene` (scene order) with its effect parameters.
     pub fn new(scene: &Scene) -> Self {
-        Self::with_params(scene.ellipsoid_vec().into_owned(), scene.effect_params())
+        Self::with_cones(
+            scene.ellipsoid_vec().into_owned(),
+            &scene.cones,
+            scene.effect_params(),
+        )
     }
 
     /// `glyphs` with `params`.
     pub fn with_params(glyphs: Vec<Ellipsoid>, params: EffectParams) -> Self {
+        Self::with_cones(glyphs, &[], params)
+    }
+
+    /// `glyphs` and `cones` with `params`.
+    pub fn with_cones(glyphs: Vec<Ellipsoid>, cones: &[Cone], params: EffectParams) -> Self {
+        let cones: Vec<_> = cones.iter().map(ConeFrame::new).collect();
         let spheres: Vec<_> = glyphs
             .iter()
             .map(|g| (g.center, g.radii.max_element()))
+            .chain(
+                cones
+                    .iter()
+                    .map(|c| (c.center, cone_bounding_radius(c.half_size, c.cos_sin.0))),
+            )
             .collect();
         let grid = GlyphGrid::with_median_cells(spheres, params.cap());
         EffectScene {
             glyphs,
+            cones,
             grid,
             params,
         }
@@ -53,11 +124,15 @@ impl EffectScene {
     /// The scene distance d(x) (capped), leaving out glyph `skip`.
     pub fn distance(&self, x: DVec3, skip: Option<u32>) -> f64 {
         let mut d = self.params.cap();
+        let ellipsoids = self.glyphs.len();
         for j in self.grid.containing(x) {
             if Some(j) == skip {
                 continue;
             }
-            let g = &self.glyphs[j as usize];
+            let Some(g) = self.glyphs.get(j as usize) else {
+                d = d.min(self.cones[j as usize - ellipsoids].distance(x));
+                continue;
+            };
             let v = x - g.center;
             let y = DVec3::new(v.dot(g.axes[0]), v.dot(g.axes[1]), v.dot(g.axes[2]));
             d = d.min(ellipsoid_distance(y, g.radii));
@@ -66,12 +141,15 @@ impl EffectScene {
     }
 
     /// The AO factor 1 − occ at surface point `p` (unit outward normal `n`) of glyph `owner`.
+    /// An ellipsoid is convex and left out; a cone is counted whole (its own nappe is convex
+    /// and never within h of p + h·n, its other nappe occludes).
     pub fn ambient_occlusion(&self, p: DVec3, n: DVec3, owner: u32) -> f64 {
         let reach = self.params.ao_reach;
+        let skip = Some(owner).filter(|&o| (o as usize) < self.glyphs.len());
         let mut occ = 0.0;
         for k in 0..AO_TAPS {
             let h = reach * (k as f64 + 0.5) / AO_TAPS as f64;
-            occ += (h - self.distance(p + h * n, Some(owner))).max(0.0);
+            occ += (h - self.distance(p + h * n, skip)).max(0.0);
         }
         occ *= 2.0 / (reach * AO_TAPS as f64);
         1.0 - occ.clamp(0.0, 1.0)
@@ -124,8 +202,18 @@ impl EffectScene {
     /// The colour factor `effects` give at `p` on glyph `owner` (the device's
     /// `apply_effects`).
     pub fn factor(&self, effects: Effects, p: DVec3, owner: u32) -> f64 {
-        let g = &self.glyphs[owner as usize];
-        let n = normal(g, p);
+        let n = match self.glyphs.get(owner as usize) {
+            Some(g) => normal(g, p),
+            None => {
+                let cone = &self.cones[owner as usize - self.glyphs.len()];
+                // The face the near plane cuts (the eye inside the cone) is no surface of
+                // it: drawn without effects.
+                if cone.interior(p) {
+                    return 1.0;
+                }
+                cone.normal(p)
+            }
+        };
         let mut f = 1.0;
         if effects.ao {
             f *= self.ambient_occlusion(p, n, owner);
@@ -137,8 +225,8 @@ impl EffectScene {
     }
 }
 
-/// The exact effect factor of every pixel (row-major) whose exact hit is an ellipsoid, `None`
-/// elsewhere (background, cones): the factor the device multiplies its shaded colour by.
+/// The exact effect factor of every pixel (row-major) whose exact hit is a glyph (ellipsoid or
+/// cone), `None` on the background: the factor the device multiplies its shaded colour by.
 pub fn factor_image(
     scene: &Scene,
     camera: &Camera,
@@ -161,7 +249,6 @@ pub fn factors_at(
     let fx = EffectScene::new(scene);
     let (w, _) = size;
     let (f, _, _) = camera.basis();
-    let n_ell = scene.ellipsoid_count() as u32;
     let point = |i: usize, hit: &ExactHit| {
         let (x, y) = ((i as u32 % w) as f64, (i as u32 / w) as f64);
         let (origin, dir) = camera.pixel_ray(x, y, w, size.1);
@@ -177,8 +264,8 @@ pub fn factors_at(
             let fx = &fx;
             s.spawn(move || {
                 for (i, (hit, o)) in hits.iter().zip(out.iter_mut()).enumerate() {
-                    if let Some(hit) = hit.filter(|h| h.glyph < n_ell) {
-                        let p = point(k * chunk + i, &hit);
+                    if let Some(hit) = hit {
+                        let p = point(k * chunk + i, hit);
                         *o = Some(fx.factor(effects, p, hit.glyph));
                     }
                 }
@@ -191,7 +278,7 @@ pub fn factors_at(
 /// An effect's error on the device: per pixel the largest channel difference (in 1/255 of the
 /// linear output) between the device's image with the effect (`with`) and its image without
 /// (`without`) times the exact factor, over the pixels both images cover and the exact image
-/// shows an ellipsoid at. Also the number of pixels counted and of non-finite reference values.
+/// shows a glyph at. Also the number of pixels counted and of non-finite reference values.
 pub fn effect_error(
     with: &RenderedImage,
     without: &RenderedImage,

@@ -30,9 +30,12 @@ pub const MAX_NEIGHBOUR_ENTRIES: usize = 64 << 20;
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct MapsPush {
     instances: u64,
+    cones: u64,
     offsets: u64,
     list: u64,
     maps: u64,
+    /// The vec4s that follow are 16-byte aligned.
+    _pad: u64,
     light_cap: [f32; 4],
     reach: [f32; 4],
     counts: [u32; 4],
@@ -84,8 +87,9 @@ impl EffectFrameConstants {
     }
 }
 
-/// Words before the first glyph's map: the light and k (effects.glsl: EFFECT_MAPS_HEADER).
-pub const HEADER_WORDS: u64 = 4;
+/// Words before the first glyph's map: the light, k and the first cone's map index (effects.glsl:
+/// EFFECT_MAPS_HEADER).
+pub const HEADER_WORDS: u64 = 8;
 
 /// 32-bit words of one glyph's map at resolution `n` (effects.glsl: effect_map_words): each
 /// row's N pairs of neighbouring vertices.
@@ -138,7 +142,12 @@ pub fn neighbour_lists(
     Ok((offsets, list))
 }
 
-/// The effect maps of one scene's ellipsoids on the device: both effects, at one resolution.
+/// A neighbour-list entry (and a map's place in `effect_maps.comp`'s numbering) naming a cone:
+/// its index among the cones with this bit set.
+pub const CONE_ENTRY: u32 = 1 << 31;
+
+/// The effect maps of one scene's ellipsoids and cones on the device: both effects, at one
+/// resolution; the ellipsoids' maps first (instance order), then the cones'.
 pub struct EffectMaps {
     /// Their resolution N.
     pub resolution: u32,
@@ -152,11 +161,13 @@ pub struct EffectMaps {
 }
 
 impl EffectMaps {
-    /// Computes the maps of `glyphs` (their bounding spheres in `spheres`, in instance order)
-    /// at resolution `n`, ambient occlusion and shadows both.
+    /// Computes the maps of the ellipsoids `glyphs` and the `cones` (their bounding spheres in
+    /// `spheres`: the ellipsoids' in instance order, then the cones') at resolution `n`,
+    /// ambient occlusion and shadows both.
     pub fn build(
         ctx: &Arc<Context>,
-        glyphs: &InstanceBuffer,
+        glyphs: Option<&InstanceBuffer>,
+        cones: Option<&InstanceBuffer>,
         spheres: &[(DVec3, f64)],
         params: EffectParams,
         n: u32,
@@ -169,8 +180,20 @@ impl EffectMaps {
             aa: None,
         };
         let words = map_words(n) as u64;
-        let count = glyphs.count as u64;
-        let (offsets, list) = neighbour_lists(spheres, &params, effects)?;
+        let ellipsoids = glyphs.map_or(0, |g| g.count);
+        let count = ellipsoids as u64 + cones.map_or(0, |c| c.count) as u64;
+        if spheres.len() as u64 != count || count >= CONE_ENTRY as u64 {
+            return Err(Error::Internal(format!(
+                "effect maps: {} bounding spheres for {count} glyphs",
+                spheres.len()
+            )));
+        }
+        let (offsets, mut list) = neighbour_lists(spheres, &params, effects)?;
+        for j in &mut list {
+            if *j >= ellipsoids {
+                *j = (*j - ellipsoids) | CONE_ENTRY;
+            }
+        }
         let storage =
             vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS;
         let offsets_buf = upload_device_local(
@@ -215,10 +238,12 @@ impl EffectMaps {
             false,
         )?;
         let push = MapsPush {
-            instances: glyphs.buffer.device_address(),
+            instances: glyphs.map_or(0, |g| g.buffer.device_address()),
+            cones: cones.map_or(0, |c| c.buffer.device_address()),
             offsets: offsets_buf.device_address(),
             list: list_buf.device_address(),
             maps: maps.device_address(),
+            _pad: 0,
             light_cap: [
                 params.light.x as f32,
                 params.light.y as f32,
@@ -232,10 +257,10 @@ impl EffectMaps {
                 0.0,
             ],
             counts: [
-                glyphs.count,
+                count as u32,
                 n,
                 effects.ao as u32 | (effects.shadows as u32) << 1,
-                0,
+                ellipsoids,
             ],
         };
         let invocations = count * ((n as u64 + 1) * (n as u64 + 1));

@@ -31,7 +31,7 @@ pub use target::{Attachments, RenderTarget, RenderedImage};
 
 use crate::error::Result;
 use crate::scene::camera::{DepthMap, Projection};
-use crate::scene::effects::{EffectParams, Effects};
+use crate::scene::effects::{cone_bounding_radius, EffectParams, Effects};
 use crate::scene::{Camera, EllipsoidInstance, FrameConstants, Scene};
 use crate::vk::command::{submit_once, Encoder, RenderPass};
 use crate::vk::{Context, Image};
@@ -292,37 +292,36 @@ impl Renderer {
     }
 
     /// Draws frames with `effects` from now on (README, "Effects"). The first time an effect is
-    /// asked for at a map resolution every ellipsoid's map is computed, both effects at once,
-    /// from `scene`'s glyphs (the scene this renderer was made from) and its light, read the
-    /// first time; with no effect nothing is built. Switching between effects whose maps exist
-    /// builds nothing. They apply to the `sdf`, `analytic` and `splat` methods, ambient
-    /// occlusion and shadows also to the polygons, with any culling; cones are antialiased
-    /// with them, and drawn without the map effects (asking for those in a scene of cones
-    /// alone is an error saying so).
+    /// asked for at a map resolution every glyph's map (ellipsoids and cones) is computed, both
+    /// effects at once, from `scene`'s glyphs (the scene this renderer was made from) and its
+    /// light, read the first time; with no effect nothing is built. Switching between effects
+    /// whose maps exist builds nothing. They apply to the `sdf`, `analytic` and `splat`
+    /// methods, ambient occlusion and shadows also to the polygons, with any culling; the
+    /// scene's cones are drawn with the frame's effects.
     pub fn set_effects(&mut self, scene: &Scene, effects: Effects) -> Result<()> {
-        if effects.maps() && self.ellipsoids.is_none() && self.cones.is_some() {
-            return Err(crate::error::Error::Usage(format!(
-                "--effects {effects}: ambient occlusion and shadows fall on ellipsoids, and this \
-                 scene has only cones (cones are drawn without them; aa applies to cones)"
-            )));
-        }
         if effects.maps() {
             let params = *self
                 .effect_params
                 .get_or_insert_with(|| scene.effect_params());
             let resolution = effects.map_resolution();
             let current = self.effect_maps.iter().any(|m| m.resolution == resolution);
-            if let (false, Some(glyphs)) = (current, &self.ellipsoids) {
+            if !current && self.has_instance_buffer() {
                 let spheres = self.instance_spheres(scene);
-                if spheres.len() != glyphs.count as usize {
+                let cones = self.cone_count() as usize;
+                if spheres.len() != self.glyph_count() as usize + cones {
                     return Err(crate::error::Error::Internal(format!(
-                        "set_effects: the scene has {} ellipsoids, the renderer {}",
+                        "set_effects: the scene has {} glyphs, the renderer {}",
                         spheres.len(),
-                        glyphs.count
+                        self.glyph_count() as usize + cones
                     )));
                 }
                 self.effect_maps.push(EffectMaps::build(
-                    &self.ctx, glyphs, &spheres, params, resolution,
+                    &self.ctx,
+                    self.ellipsoids.as_ref(),
+                    self.cones.as_ref(),
+                    &spheres,
+                    params,
+                    resolution,
                 )?);
             }
         }
@@ -355,18 +354,21 @@ impl Renderer {
             .filter(|_| self.effects.maps())
     }
 
-    /// Every ellipsoid's bounding sphere (centre, largest radius) in instance order: the
-    /// brick sort run again over the scene (it is deterministic), so that no slot table is
-    /// kept for scenes without effects.
+    /// Every ellipsoid's bounding sphere (centre, largest radius) in instance order, then every
+    /// cone's: the brick sort run again over the scene (it is deterministic), so that no slot
+    /// table is kept for scenes without effects.
     fn instance_spheres(&self, scene: &Scene) -> Vec<(DVec3, f64)> {
-        let Some(mut sorter) = BrickSorter::new(|| scene.ellipsoid_centers()) else {
-            return Vec::new();
-        };
         let mut spheres = vec![(DVec3::ZERO, 0.0); scene.ellipsoid_count()];
-        for e in scene.ellipsoids() {
-            let slot = sorter.place(&e);
-            spheres[slot] = (e.center, e.radii.max_element());
+        if let Some(mut sorter) = BrickSorter::new(|| scene.ellipsoid_centers()) {
+            for e in scene.ellipsoids() {
+                let slot = sorter.place(&e);
+                spheres[slot] = (e.center, e.radii.max_element());
+            }
         }
+        spheres.extend(scene.cones.iter().map(|c| {
+            let cos = c.half_angle_deg.to_radians().cos();
+            (c.center, cone_bounding_radius(c.half_size, cos))
+        }));
         spheres
     }
 
@@ -416,17 +418,12 @@ impl Renderer {
         }
     }
 
-    /// The effects the cones are drawn with in frames of `method`: antialiasing where the frame
-    /// is antialiased (the ellipsoids' method has it, or the scene has cones alone), never the
-    /// map effects (cones neither receive nor cast ambient occlusion and shadows).
+    /// The effects the cones are drawn with in frames of `method`: the frame's (the
+    /// ellipsoids' method's, or in a scene of cones alone the renderer's).
     fn cone_effects(&self, method: Method) -> Effects {
-        let aa = match self.ellipsoids {
-            Some(_) => self.effects_for(method).aa,
-            None => self.effects.aa,
-        };
-        Effects {
-            aa,
-            ..Effects::NONE
+        match self.ellipsoids {
+            Some(_) => self.effects_for(method),
+            None => self.effects,
         }
     }
 
@@ -749,7 +746,7 @@ impl Renderer {
             self.record_ellipsoids(&mut pass, method, camera, &frame, splat);
             pass
         };
-        self.record_cones(&mut pass, &frame, antialias);
+        self.record_cones(&mut pass, method, &frame, antialias);
         if let Some(aa) = antialias {
             drop(pass);
             aa.record_resolve(
@@ -769,23 +766,23 @@ impl Renderer {
         }
     }
 
-    /// The cones' draw, shown or not (a viewer toggles them); `aa`: the frame's antialiasing,
-    /// whose visibility words they record themselves in (the cone pass built for it).
+    /// The cones' draw in a frame of `method`, shown or not (a viewer toggles them), with the
+    /// frame's effects: their maps, and `aa`, the frame's antialiasing, whose visibility words
+    /// they record themselves in (the cone pass built for it).
     /// Cones are always sphere-traced, whatever the ellipsoids' method; both write true depth,
     /// so they cut each other correctly.
     fn record_cones(
         &self,
         pass: &mut RenderPass<'_, '_>,
+        method: Method,
         frame: &FrameConstants,
         aa: Option<&AntialiasPass>,
     ) {
         let Some(cones) = self.cones.as_ref().filter(|_| self.show_cones) else {
             return;
         };
-        let variant = Effects {
-            aa: aa.map(|_| Effects::DEFAULT_AA_SAMPLES),
-            ..Effects::NONE
-        };
+        let effects = self.cone_effects(method);
+        let variant = effects.shader_variant();
         let Some(p) = self
             .proxies
             .iter()
@@ -794,13 +791,14 @@ impl Renderer {
             return;
         };
         let all = [(0, cones.count)];
-        match aa {
-            Some(aa) => {
-                let visibility = Some(aa.visibility_address());
-                let push = EffectFrameConstants::new(frame, None, visibility, self.size().0);
+        let maps = self.effect_maps().filter(|_| effects.maps());
+        let visibility = aa.map(|a| a.visibility_address());
+        match effects.any() {
+            true => {
+                let push = EffectFrameConstants::new(frame, maps, visibility, self.size().0);
                 p.draw(pass, &push, cones, &all);
             }
-            None => p.draw(pass, frame, cones, &all),
+            false => p.draw(pass, frame, cones, &all),
         }
     }
 

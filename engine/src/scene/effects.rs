@@ -16,8 +16,16 @@
 //!   on (its own terminator); T is `shadow_reach` scene units, k the penumbra sharpness. The
 //!   factor is 1 − SHADOW_STRENGTH·(1 − S).
 //!
-//! The scene unit ℓ is the median largest radius of the ellipsoids: reaches scale with the
-//! glyphs, whatever the data's units.
+//! Cones take part as occluders and receivers: cone j's distance estimate is the one its
+//! sphere tracing marches, max(f_C, f_B) (scene::cone: f_C = |(x, z)| cos θ − |y| sin θ, f_B the
+//! clipping box's outside distance; a lower bound of the distance), counted within `cap` of its
+//! bounding sphere. A cone is not convex (two nappes meeting at the apex), so it occludes and
+//! shadows itself: its other nappe counts for its ambient occlusion and its shadow (its own
+//! nappe is convex and gives only the terminator, k·(n·L) as for an ellipsoid).
+//!
+//! The scene unit ℓ is the median largest radius of the ellipsoids (in a scene of cones alone,
+//! the median half-size of the cones): reaches scale with the glyphs, whatever the data's
+//! units.
 
 use std::fmt;
 
@@ -341,6 +349,40 @@ pub fn ellipsoid_distance(y: DVec3, r: DVec3) -> f64 {
     k0 * (k0 - 1.0) / k1
 }
 
+/// Cone distance estimate at `y` (cone frame: y the axis) for box half-size `s` and half-angle
+/// (cos θ, sin θ): max(f_C, f_B), 0 inside (scene::cone; what cone_sdf.frag marches).
+pub fn cone_distance(y: DVec3, s: f64, (cos, sin): (f64, f64)) -> f64 {
+    let fc = (y.x * y.x + y.z * y.z).sqrt() * cos - y.y.abs() * sin;
+    let fb = (y.abs() - DVec3::splat(s)).max(DVec3::ZERO).length();
+    fc.max(fb)
+}
+
+/// Outward unit normal of the cone (frame, half-size, angle as [`cone_distance`]) at a point
+/// `y` on (or next to) its surface: of the lateral surface or of the box face it lies nearest.
+pub fn cone_normal(y: DVec3, s: f64, (cos, sin): (f64, f64)) -> DVec3 {
+    let rho = (y.x * y.x + y.z * y.z).sqrt();
+    let lateral = (rho * cos - y.y.abs() * sin).abs();
+    let (mut best, mut n) = (lateral, {
+        let r = rho.max(1e-300);
+        DVec3::new(y.x / r * cos, -y.y.signum() * sin, y.z / r * cos)
+    });
+    for k in 0..3 {
+        let d = (y[k].abs() - s).abs();
+        if d < best {
+            best = d;
+            n = DVec3::ZERO;
+            n[k] = y[k].signum();
+        }
+    }
+    n
+}
+
+/// Radius of the sphere about the apex that holds the clipped cone: its rim (s / cos θ), or
+/// the box's corners (s·√3) for cones wider than 45°.
+pub fn cone_bounding_radius(s: f64, cos: f64) -> f64 {
+    (s / cos).min(s * 3f64.sqrt())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -395,6 +437,28 @@ mod tests {
             let m = Effects::parse(bad).unwrap_err().to_string();
             assert!(m.contains("--effects"), "{bad}: {m}");
         }
+    }
+
+    #[test]
+    fn cone_distance_is_zero_on_its_surface_and_the_normal_its_gradient() {
+        let th = 20f64.to_radians();
+        let cs = (th.cos(), th.sin());
+        // On the lateral surface (y = 0.8 of s = 1) and on the cap (y = s).
+        let lateral = DVec3::new(0.8 * th.tan() * 0.6, 0.8, 0.8 * th.tan() * 0.8);
+        let cap = DVec3::new(0.1, -1.0, 0.05);
+        for p in [lateral, cap] {
+            assert!(cone_distance(p, 1.0, cs).abs() < 1e-12, "{p}");
+            let n = cone_normal(p, 1.0, cs);
+            let h = 1e-7;
+            assert!(
+                (cone_distance(p + h * n, 1.0, cs) / h - 1.0).abs() < 1e-6,
+                "{p} {n}"
+            );
+        }
+        assert_eq!(cone_normal(cap, 1.0, cs), DVec3::NEG_Y);
+        // Inside: zero; the other nappe's mirror point too.
+        assert_eq!(cone_distance(DVec3::new(0.0, -0.5, 0.0), 1.0, cs), 0.0);
+        assert!(cone_bounding_radius(1.0, 0.1) <= 3f64.sqrt());
     }
 
     #[test]

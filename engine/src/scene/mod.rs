@@ -507,7 +507,9 @@ impl Scene {
     /// median largest radius of the ellipsoids, the scene's light or the default one of the camera as it is
     /// now (fixed in the world from then on).
     pub fn effect_params(&self) -> effects::EffectParams {
+        // In a scene of cones alone the cones' half-sizes set the unit.
         let unit = effects::median(self.ellipsoids().map(|e| e.radii.max_element()).collect())
+            .or_else(|| effects::median(self.cones.iter().map(|c| c.half_size).collect()))
             .unwrap_or(1.0);
         effects::EffectParams::with_reaches(unit, self.effect_light(), self.reaches)
     }
