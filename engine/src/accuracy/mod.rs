@@ -386,6 +386,27 @@ pub fn time_method(
     Ok(summarize(gpu).map(|s| s.p50))
 }
 
+/// [`time_method`] on the timing renderer `timer` (colour only: the images compared come from
+/// a renderer with the debug attachment, whose extra outputs, and for `splat` its shading in
+/// the resolve, would be timed too) drawing with `effects`, which are turned off again after.
+fn time_with_effects(
+    ctx: &Arc<Context>,
+    timer: &mut Option<Renderer>,
+    scene: &Scene,
+    effects: Effects,
+    method: Method,
+    camera: &Camera,
+    frames: u32,
+) -> Result<Option<f64>> {
+    let Some(timer) = timer.as_mut() else {
+        return Ok(None);
+    };
+    timer.set_effects(scene, effects)?;
+    let ms = time_method(ctx, timer, method, camera, frames);
+    timer.set_effects(scene, Effects::NONE)?;
+    ms
+}
+
 /// Runs every method of `config` on `scene` and compares it with the reference.
 /// `progress` gets one line when the reference is made and one per method measured.
 pub fn run(
@@ -400,6 +421,11 @@ pub fn run(
     let camera = scene.camera_or_default();
     let mut renderer =
         Renderer::with_attachments(ctx, scene, config.size, Attachments::ColorAndDebug)?;
+    // Frames are timed as `bench` draws them: without the debug attachment.
+    let mut timer = match config.timing_frames {
+        0 => None,
+        _ => Some(Renderer::new(ctx, scene, config.size)?),
+    };
     let (w, h) = config.size;
     progress(&format!(
         "exact reference of {} glyphs at {w}×{h}…",
@@ -491,7 +517,16 @@ pub fn run(
         let img = renderer.render(method, &camera)?;
         let mut row = compare(method, &img, &reference, scene.background, &eye_dirs);
         row.method = name.clone();
-        row.gpu_ms_p50 = time_method(ctx, &mut renderer, method, &camera, config.timing_frames)?;
+        let frames = config.timing_frames;
+        row.gpu_ms_p50 = time_with_effects(
+            ctx,
+            &mut timer,
+            scene,
+            Effects::NONE,
+            method,
+            &camera,
+            frames,
+        )?;
         if Renderer::has_effects(method) {
             // `img` is the method without effects.
             for (effect, factors) in &effect_refs {
@@ -500,7 +535,7 @@ pub fn run(
                 let (err_255, pixels) =
                     effects::effect_error(&with, &img, factors, scene.background);
                 let gpu_ms_p50 =
-                    time_method(ctx, &mut renderer, method, &camera, config.timing_frames)?;
+                    time_with_effects(ctx, &mut timer, scene, *effect, method, &camera, frames)?;
                 let maps = renderer.effect_maps();
                 row.effects.push(EffectRow {
                     effect: if effect.ao { "ao" } else { "shadows" }.into(),
@@ -533,7 +568,7 @@ pub fn run(
                 let (err_255, pixels) = antialiasing::silhouette_error(&with, reference);
                 let (without, _) = antialiasing::silhouette_error(&img, reference);
                 let gpu_ms_p50 =
-                    time_method(ctx, &mut renderer, method, &camera, config.timing_frames)?;
+                    time_with_effects(ctx, &mut timer, scene, aa, method, &camera, frames)?;
                 row.effects.push(EffectRow {
                     effect: "aa".into(),
                     map: 0,
