@@ -853,4 +853,38 @@ fn keys_toggle_effects() {
         "{}",
         mean_diff(&aa_shot, &aa)
     );
+    // In a scene of cones alone the method does not matter: with `boxes` (no effects for
+    // ellipsoids) key `a` still gives the cones their ambient occlusion, as headless.
+    let cones = dir.join("cones.json");
+    std::fs::write(
+        &cones,
+        r#"{"glyphs": [
+          {"type": "cone", "center": [-0.35, 0, 0], "axes": [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+           "half_angle_deg": 30, "half_size": 0.5, "color": [0.9, 0.8, 0.3]},
+          {"type": "cone", "center": [0.35, 0.1, 0], "axes": [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
+           "half_angle_deg": 20, "half_size": 0.5, "color": [0.3, 0.7, 0.9]}]}"#,
+    )
+    .unwrap();
+    remove_screenshots(&dir);
+    let mut cmd = x.command();
+    cmd.current_dir(&dir)
+        .arg("view")
+        .arg(&cones)
+        .args(["--method", "boxes", "--size", "320x240"])
+        .args(["--script-keys", "a,s", "--validation"]);
+    let stderr = assert_clean_run(&run(cmd));
+    assert!(stderr.contains("effects: ao (maps built in"), "{stderr}");
+    let shot = read_png(&dir.join("glyphmarch-view-000.png"));
+    let with = render_sdf_320x240(&cones, &["--effects", "ao"], &dir.join("cones_ao.png"));
+    let without = render_sdf_320x240(&cones, &[], &dir.join("cones_plain.png"));
+    assert!(
+        mean_diff(&with, &without) > 0.05,
+        "{}",
+        mean_diff(&with, &without)
+    );
+    assert!(
+        mean_diff(&shot, &with) < 0.05,
+        "{}",
+        mean_diff(&shot, &with)
+    );
 }

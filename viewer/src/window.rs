@@ -478,7 +478,9 @@ impl Viewer {
                 eprintln!("projection: {}", projection.name());
             }
             Action::ToggleAo | Action::ToggleShadows | Action::ToggleAntialiasing => {
-                if !Renderer::has_effects(self.controls.method) {
+                // The method draws the ellipsoids: in a scene of cones alone it does not matter.
+                let ellipsoids = run.renderer.glyph_count() > 0;
+                if ellipsoids && !Renderer::has_effects(self.controls.method) {
                     eprintln!(
                         "effects: {} has none (they apply to sdf, analytic and splat, ao and \
                          shadows also to the polygons)",
@@ -497,7 +499,8 @@ impl Viewer {
                         }
                     }
                 }
-                if let Some(why) = Renderer::effects_refusal(self.controls.method, effects) {
+                let refusal = Renderer::effects_refusal(self.controls.method, effects);
+                if let Some(why) = refusal.filter(|_| ellipsoids) {
                     eprintln!("effects: {why}");
                     return Ok(());
                 }
