@@ -62,18 +62,20 @@ void main() {
     n = length(n) > 0.0 ? normalize(n) : -ray.dir;
     vec3 color = shade(v_color, n, -ray.dir);
 #ifdef EFFECT_MAPS
-    // Ambient occlusion and shadows from the cone's map at the hit (effects.glsl: cone maps).
-#ifdef EFFECT_SHADOWS
-    vec4 light = v_light_local;
-#else
-    vec4 light = vec4(0.0);
-#endif
-    float f = pipeline_effect_factor_at(frame_effect_maps(), effect_map_resolution(), v_map,
-                                        cone_map_coords(p, s, v_cone), n, light);
-    // Hit where the march starts, inside a box the near plane cuts: the solid's face cut by
+    // Ambient occlusion and shadows from the cone's map at the hit (effects.glsl: cone maps),
+    // except where the march starts, inside a box the near plane cuts: the solid's face cut by
     // the near plane (the eye inside the cone), no surface of it, drawn without effects.
     bool cut = steps == 1u && v_inside == 1u;
-    if (!cut) color = distinct_from_background(color * f);
+    if (!cut) {
+#ifdef EFFECT_SHADOWS
+        vec4 light = v_light_local;
+#else
+        vec4 light = vec4(0.0);
+#endif
+        float f = pipeline_effect_factor_at(frame_effect_maps(), effect_map_resolution(),
+                                            v_map, cone_map_coords(p, s, v_cone), n, light);
+        color = distinct_from_background(color * f);
+    }
 #endif
     out_color = vec4(color, 1.0);
     float depth = ray_depth(ray, t);
