@@ -124,6 +124,7 @@ mod tests {
         write_atomic(&p, b"new").unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"new");
         assert_eq!(names(&d), ["summary.json"]);
+        std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]
