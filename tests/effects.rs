@@ -160,7 +160,9 @@ fn cone_field(ellipsoids: bool) -> Scene {
 /// themselves: against the exact reference with the cones in it, on the cone pixels and on the
 /// ellipsoid pixels apart, in a field of cones and ellipsoids and one of cones alone, with
 /// sdf, analytic and splat for the ellipsoids (the cones are sphere-traced in all). The maps
-/// converge: at map=24 the errors are smaller than at the default 12. With antialiasing too
+/// converge: at the default in a scene with cones (24) the errors are smaller than at
+/// map=12, the default without cones, whose blur of the contact shading misses the
+/// ambient occlusion's 2/255. With antialiasing too
 /// the cones keep their effects (the shading pass reads their maps).
 #[test]
 fn cones_receive_and_cast_the_effects() {
@@ -186,7 +188,7 @@ fn cones_receive_and_cast_the_effects() {
             let hits = exact_image(&scene, &camera, size, without.near());
             for effect in ["ao", "shadows"] {
                 let mut means = Vec::new();
-                for map in ["", ",map=24"] {
+                for map in [",map=12", ""] {
                     let effects = Effects::parse(&format!("{effect}{map}")).unwrap();
                     r.set_effects(&scene, effects).unwrap();
                     let with = r.render(method, &camera).unwrap();
@@ -215,12 +217,13 @@ fn cones_receive_and_cast_the_effects() {
                         "{name} {method} {effect}{map}: cones {:.2}/255 (p99 {:.2}) over {n_cone} px, {changed} changed; ellipsoids {:.2}/255 over {n_ell} px",
                         cone_err.mean, cone_err.p99, ell_err.mean
                     );
-                    // Measured 6.40 / 3.23 (ao), 2.61 / 1.10 (ao, map=24), 1.44 / 0.97
-                    // (shadows) on the field of both: glyphs this close touch, and the cones'
-                    // rims and tips make sharp contact shading (README, "Effects": cones).
+                    // Measured 6.40 / 3.23 (ao, map=12), 2.61 / 1.10 (ao, the default 24),
+                    // 1.44 / 0.97 (shadows, map=12) on the field of both: glyphs this close
+                    // touch, and the cones' rims and tips make sharp contact shading (README,
+                    // "Effects": cones).
                     let (cone_bound, ell_bound) = match (effect, map) {
-                        ("ao", "") => (8.0, 4.5),
-                        ("ao", _) => (3.5, 1.6),
+                        ("ao", "") => (3.5, 1.6),
+                        ("ao", _) => (8.0, 4.5),
                         _ => (2.0, 1.5),
                     };
                     if n_cone < 800 || changed < n_cone / 10 || cone_err.mean > cone_bound {
@@ -236,7 +239,7 @@ fn cones_receive_and_cast_the_effects() {
                 }
                 if means[1] >= means[0] {
                     failures.push(format!(
-                        "{name} {method} {effect}: map=24 {means:?} not better"
+                        "{name} {method} {effect}: the default {means:?} not better than map=12"
                     ));
                 }
             }

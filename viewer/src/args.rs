@@ -251,9 +251,9 @@ pub struct EffectsArgs {
     /// Shading effects, comma-separated: aa or aa=N (antialiasing: silhouette pixels cast
     /// again with N shaded samples, default 8; cones included), ao (ambient occlusion by the
     /// neighbouring glyphs), shadows (soft shadows from one directional light), map=N (each
-    /// glyph's precomputed map: (N+1)² samples; default 12), or none. For the sdf and analytic
-    /// methods, with any --cull, and for splat; ao and shadows also for the polygons (polyN,
-    /// polyauto).
+    /// glyph's precomputed map: (N+1)² samples; default 12, 24 with cones), or none. For the
+    /// sdf and analytic methods, with any --cull, and for splat; ao and shadows also for the
+    /// polygons (polyN, polyauto).
     #[arg(long, value_parser = parse_effects)]
     pub effects: Option<glyphmarch::scene::effects::Effects>,
     /// The direction towards the light of --effects shadows, world X,Y,Z (default: the

@@ -539,7 +539,7 @@ pub fn run(
                 let maps = renderer.effect_maps();
                 row.effects.push(EffectRow {
                     effect: if effect.ao { "ao" } else { "shadows" }.into(),
-                    map: effect.map_resolution(),
+                    map: maps.map_or(0, |m| m.resolution),
                     samples: None,
                     err_255,
                     err_without_255: None,

@@ -511,7 +511,7 @@ impl Bench<'_> {
         let mut results = Vec::with_capacity(cells.len());
         let mut samples = Vec::new();
         for cell in cells {
-            let mut result = summarize_cell(&cell, config.size);
+            let mut result = summarize_cell(&cell, config.size, !scene.cones.is_empty());
             self.progress.cell_done(&format!(
                 "{} × {}: {} frames, {:.1} FPS, GPU ms p50 {}",
                 result.method,
@@ -810,7 +810,8 @@ fn mean_of(values: impl Iterator<Item = Option<u64>>) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<u64>() as f64 / v.len() as f64)
 }
 
-fn summarize_cell(cell: &Cell, size: (u32, u32)) -> CellResult {
+/// `cones`: whether the scene has cones (the maps' default resolution).
+fn summarize_cell(cell: &Cell, size: (u32, u32), cones: bool) -> CellResult {
     let s = &cell.samples;
     let pixels = size.0 as usize * size.1 as usize;
     let shared_bytes = match cell.method {
@@ -856,7 +857,7 @@ fn summarize_cell(cell: &Cell, size: (u32, u32)) -> CellResult {
         bytes_per_glyph: ELLIPSOID_INSTANCE_BYTES
             + match cell.effects.maps() {
                 true => {
-                    4 * crate::render::effect_maps::map_words(cell.effects.map_resolution())
+                    4 * crate::render::effect_maps::map_words(cell.effects.map_resolution(cones))
                         as usize
                 }
                 false => 0,

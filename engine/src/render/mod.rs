@@ -303,7 +303,7 @@ impl Renderer {
             let params = *self
                 .effect_params
                 .get_or_insert_with(|| scene.effect_params());
-            let resolution = effects.map_resolution();
+            let resolution = effects.map_resolution(self.cone_count() > 0);
             let current = self.effect_maps.iter().any(|m| m.resolution == resolution);
             if !current && self.has_instance_buffer() {
                 let spheres = self.instance_spheres(scene);
@@ -347,7 +347,7 @@ impl Renderer {
 
     /// The effect maps the current effects read, once built.
     pub fn effect_maps(&self) -> Option<&EffectMaps> {
-        let resolution = self.effects.map_resolution();
+        let resolution = self.effects.map_resolution(self.cone_count() > 0);
         self.effect_maps
             .iter()
             .find(|m| m.resolution == resolution)

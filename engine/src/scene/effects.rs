@@ -44,7 +44,8 @@ pub struct Effects {
     /// Soft shadows from the scene's directional light.
     pub shadows: bool,
     /// Resolution of each glyph's precomputed effect map: (n + 1)² samples over its surface.
-    /// `None`: [`Effects::DEFAULT_MAP`].
+    /// `None`: [`Effects::DEFAULT_MAP`], or [`Effects::DEFAULT_MAP_WITH_CONES`] in a scene
+    /// with cones.
     pub map: Option<u32>,
     /// Antialiasing: silhouette pixels cast again exactly with this many shaded samples each
     /// (render::antialias); `None`: off.
@@ -52,9 +53,13 @@ pub struct Effects {
 }
 
 impl Effects {
-    /// Default per-glyph map resolution: 169 samples, 340 bytes per glyph (README, "Effects":
+    /// Default per-glyph map resolution: 169 samples, 624 bytes per glyph (README, "Effects":
     /// the error against the exact reference at 8, 12 and 16 on the grids and the FURY ROI).
     pub const DEFAULT_MAP: u32 = 12;
+    /// The default in a scene with cones: 625 samples, 2,400 bytes per glyph. Glyphs touching
+    /// a cone's rim or tip get sharp contact shading that 12 blurs (README, "Effects", cones:
+    /// a cone field's AO error at 12, 16 and 24).
+    pub const DEFAULT_MAP_WITH_CONES: u32 = 24;
     /// Largest map resolution accepted.
     pub const MAX_MAP: u32 = 64;
     /// Default shaded samples per silhouette pixel with `aa` (README, "Effects": the error
@@ -116,9 +121,12 @@ impl Effects {
         Effects { aa: None, ..self }
     }
 
-    /// The map resolution used.
-    pub fn map_resolution(&self) -> u32 {
-        self.map.unwrap_or(Self::DEFAULT_MAP)
+    /// The map resolution used in a scene with cones (`cones`) or without.
+    pub fn map_resolution(&self, cones: bool) -> u32 {
+        self.map.unwrap_or(match cones {
+            true => Self::DEFAULT_MAP_WITH_CONES,
+            false => Self::DEFAULT_MAP,
+        })
     }
 
     /// Parses a comma-separated list: `aa`, `aa=N`, `ao`, `shadows`, `map=N`, or `none`.
@@ -419,7 +427,15 @@ mod tests {
         assert!(e.ao && e.shadows && e.map.is_none());
         assert_eq!(e.to_string(), "ao,shadows");
         assert_eq!(Effects::parse("none").unwrap(), Effects::NONE);
-        assert_eq!(Effects::parse("shadows,map=4").unwrap().map_resolution(), 4);
+        let explicit = Effects::parse("shadows,map=4").unwrap();
+        assert_eq!(explicit.map_resolution(false), 4);
+        assert_eq!(explicit.map_resolution(true), 4);
+        let default = Effects::parse("shadows").unwrap();
+        assert_eq!(default.map_resolution(false), Effects::DEFAULT_MAP);
+        assert_eq!(
+            default.map_resolution(true),
+            Effects::DEFAULT_MAP_WITH_CONES
+        );
         let aa = Effects::parse("aa").unwrap();
         assert_eq!(aa.aa, Some(Effects::DEFAULT_AA_SAMPLES));
         assert!(aa.any() && !aa.maps());
