@@ -1,8 +1,9 @@
 //! Ambient occlusion and soft shadows, precomputed once per scene (README, "Effects"): the
 //! scene is static and both effects are view-independent (the light is fixed in the world), so
 //! each glyph gets a small map of (N + 1)² samples over its surface, 2 bytes each, that its
-//! shaders interpolate at the point they shade. A frame then costs four loads per shaded pixel
-//! instead of marching through the neighbours' SDFs.
+//! shaders interpolate at the point they shade. A frame then costs two loads per shaded pixel
+//! (one word per row of the bilinear cell: effects.glsl) instead of marching through the
+//! neighbours' SDFs.
 //!
 //! Built only when an effect is asked for: the neighbour lists (CPU, from a uniform grid of
 //! the glyphs) live only while `effect_maps.comp` runs; the maps stay.
