@@ -103,7 +103,7 @@ Candidate candidate(uint glyph, vec3 origin, vec3 dir, vec3 step_x, vec3 step_y)
 // half size s, cos θ and sin θ.
 Candidate cone_candidate(uint record, vec3 origin, vec3 dir, vec3 step_x, vec3 step_y) {
     ConeRecord r = frame.cones.c[record];
-    mat3 Rt = transpose(rotation_matrix(unpack_rotation(uvec2(r.rot_lo, r.rot_hi))));
+    mat3 Rt = transpose(cone_rotation(r));
     Candidate c;
     c.o = Rt * (origin - r.center);
     c.d = Rt * dir;
@@ -113,7 +113,7 @@ Candidate cone_candidate(uint record, vec3 origin, vec3 dir, vec3 step_x, vec3 s
     } else {
         c.ox = vec3(0.0); c.oy = vec3(0.0); c.dx = sx; c.dy = sy;
     }
-    c.radii = vec3(r.half_size, cos(r.half_angle), sin(r.half_angle));
+    c.radii = cone_shape(r);
     c.color = unpackUnorm4x8(r.color).rgb;
 #ifdef EFFECT_SHADOWS
     vec4 light = effect_light(frame.effect_maps);

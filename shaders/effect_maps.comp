@@ -102,8 +102,8 @@ Occluder ellipsoid_occluder(Glyph g, vec3 origin, float cap) {
 void load_cone(uint c, out vec3 center, out mat3 R, out vec3 shape) {
     ConeRecord r = push.cones.c[c];
     center = r.center;
-    R = rotation_matrix(unpack_rotation(uvec2(r.rot_lo, r.rot_hi)));
-    shape = vec3(r.half_size, cos(r.half_angle), sin(r.half_angle));
+    R = cone_rotation(r);
+    shape = cone_shape(r);
 }
 
 // scene::effects::cone_bounding_radius.
