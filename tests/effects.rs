@@ -384,6 +384,27 @@ fn effects_are_built_only_when_asked_for() {
     assert_clean(&ctx);
 }
 
+/// Maps whose vertices one dispatch cannot number in 32 bits (1.02 million glyphs at map=64:
+/// 4.31e9 vertices, though their 4.24e9 words are still indexable) are refused with an error
+/// naming the option, before any list or buffer is made, and the renderer still draws
+/// without them.
+#[test]
+fn maps_too_many_to_number_are_refused() {
+    let ctx = context();
+    let scene = tensor_grid(1_020_000);
+    let camera = scene.camera_or_default();
+    let mut r = Renderer::new(&ctx, &scene, (16, 16)).unwrap();
+    let e = r
+        .set_effects(&scene, Effects::parse("ao,map=64").unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("map=N") && e.contains("1020000 glyphs"), "{e}");
+    assert!(r.effect_maps().is_none());
+    r.set_effects(&scene, Effects::NONE).unwrap();
+    r.render("analytic".parse().unwrap(), &camera).unwrap();
+    assert_clean(&ctx);
+}
+
 /// The orthographic camera reads the same maps (they are view-independent).
 #[test]
 fn orthographic_views_match_the_reference_too() {

@@ -143,6 +143,9 @@ pub fn neighbour_lists(
     Ok((offsets, list))
 }
 
+/// Invocations in one row of a dispatch's groups (65,535 groups of 64; command.rs dispatch_grid).
+const DISPATCH_ROW_INVOCATIONS: u64 = 65_535 * 64;
+
 /// A neighbour-list entry (and a map's place in `effect_maps.comp`'s numbering) naming a cone:
 /// its index among the cones with this bit set.
 pub const CONE_ENTRY: u32 = 1 << 31;
@@ -187,6 +190,15 @@ impl EffectMaps {
             return Err(Error::Internal(format!(
                 "effect maps: {} bounding spheres for {count} glyphs",
                 spheres.len()
+            )));
+        }
+        // One invocation per map vertex, numbered in 32 bits by the shader (linear_group · 64 +
+        // lane), including the last row of groups that dispatch_grid pads past the end.
+        let invocations = count * ((n as u64 + 1) * (n as u64 + 1));
+        if invocations + DISPATCH_ROW_INVOCATIONS > u32::MAX as u64 {
+            return Err(Error::Scene(format!(
+                "--effects: maps of {count} glyphs at resolution {n} have {invocations} vertices, \
+                 more than one dispatch numbers (use a smaller map=N)"
             )));
         }
         let (offsets, mut list) = neighbour_lists(spheres, &params, effects)?;
@@ -264,12 +276,7 @@ impl EffectMaps {
                 ellipsoids,
             ],
         };
-        let invocations = count * ((n as u64 + 1) * (n as u64 + 1));
-        let groups = u32::try_from(invocations.div_ceil(64)).map_err(|_| {
-            Error::Scene(format!(
-                "--effects: {invocations} map words are more than one dispatch takes"
-            ))
-        })?;
+        let groups = invocations.div_ceil(64) as u32;
         submit_once(ctx, "compute effect maps", |enc| {
             // Each vertex is ORed into its words.
             enc.fill_buffer(&maps, 0);
