@@ -310,9 +310,8 @@ def render(
         ``"ao"``, ``"shadows"``, ``"ao,shadows"`` (``",map=N"`` for the per-glyph maps'
         resolution, default 12; 24 in a scene with cones): ambient occlusion and soft shadows;
         ``"aa"`` (``"aa=N"``: N shaded samples per silhouette pixel, default 8): antialiasing;
-        any combination, for
-        the sdf, analytic and splat methods, ao and shadows also for the polygons
-        (``--effects``; the README's "Effects").
+        any combination, for the sdf, analytic and splat methods, ao and shadows also for the
+        polygons (``--effects``; the README's "Effects").
     light : (float, float, float), optional
         The direction towards the shadows' light, world coordinates (``--light``; default over
         the camera's left shoulder).

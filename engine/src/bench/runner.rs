@@ -511,7 +511,8 @@ impl Bench<'_> {
         let mut results = Vec::with_capacity(cells.len());
         let mut samples = Vec::new();
         for cell in cells {
-            let mut result = summarize_cell(&cell, config.size, !scene.cones.is_empty());
+            let map_resolution = renderer.map_resolution(cell.effects);
+            let mut result = summarize_cell(&cell, config.size, map_resolution);
             self.progress.cell_done(&format!(
                 "{} × {}: {} frames, {:.1} FPS, GPU ms p50 {}",
                 result.method,
@@ -810,8 +811,8 @@ fn mean_of(values: impl Iterator<Item = Option<u64>>) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<u64>() as f64 / v.len() as f64)
 }
 
-/// `cones`: whether the scene has cones (the maps' default resolution).
-fn summarize_cell(cell: &Cell, size: (u32, u32), cones: bool) -> CellResult {
+/// `map_resolution`: the resolution of the maps the cell's effects read.
+fn summarize_cell(cell: &Cell, size: (u32, u32), map_resolution: u32) -> CellResult {
     let s = &cell.samples;
     let pixels = size.0 as usize * size.1 as usize;
     let shared_bytes = match cell.method {
@@ -856,10 +857,7 @@ fn summarize_cell(cell: &Cell, size: (u32, u32), cones: bool) -> CellResult {
         // (antialiasing's 8 bytes per pixel are not per glyph).
         bytes_per_glyph: ELLIPSOID_INSTANCE_BYTES
             + match cell.effects.maps() {
-                true => {
-                    4 * crate::render::effect_maps::map_words(cell.effects.map_resolution(cones))
-                        as usize
-                }
+                true => 4 * crate::render::effect_maps::map_words(map_resolution) as usize,
                 false => 0,
             },
         shared_bytes,

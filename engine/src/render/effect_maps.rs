@@ -143,9 +143,6 @@ pub fn neighbour_lists(
     Ok((offsets, list))
 }
 
-/// Invocations in one row of a dispatch's groups (65,535 groups of 64; command.rs dispatch_grid).
-const DISPATCH_ROW_INVOCATIONS: u64 = 65_535 * 64;
-
 /// A neighbour-list entry (and a map's place in `effect_maps.comp`'s numbering) naming a cone:
 /// its index among the cones with this bit set.
 pub const CONE_ENTRY: u32 = 1 << 31;
@@ -195,7 +192,8 @@ impl EffectMaps {
         // One invocation per map vertex, numbered in 32 bits by the shader (linear_group · 64 +
         // lane), including the last row of groups that dispatch_grid pads past the end.
         let invocations = count * ((n as u64 + 1) * (n as u64 + 1));
-        if invocations + DISPATCH_ROW_INVOCATIONS > u32::MAX as u64 {
+        let row = crate::vk::command::MAX_GROUPS_PER_DIMENSION as u64 * 64;
+        if invocations + row > u32::MAX as u64 {
             return Err(Error::Scene(format!(
                 "--effects: maps of {count} glyphs at resolution {n} have {invocations} vertices, \
                  more than one dispatch numbers (use a smaller map=N)"

@@ -303,7 +303,7 @@ impl Renderer {
             let params = *self
                 .effect_params
                 .get_or_insert_with(|| scene.effect_params());
-            let resolution = effects.map_resolution(self.cone_count() > 0);
+            let resolution = self.map_resolution(effects);
             let current = self.effect_maps.iter().any(|m| m.resolution == resolution);
             if !current && self.has_instance_buffer() {
                 let spheres = self.instance_spheres(scene);
@@ -345,9 +345,15 @@ impl Renderer {
         self.effects
     }
 
+    /// The map resolution `effects` are drawn with in this renderer's scene (the default
+    /// depends on whether it has cones: [`Effects::map_resolution`]).
+    pub fn map_resolution(&self, effects: Effects) -> u32 {
+        effects.map_resolution(self.cone_count() > 0)
+    }
+
     /// The effect maps the current effects read, once built.
     pub fn effect_maps(&self) -> Option<&EffectMaps> {
-        let resolution = self.effects.map_resolution(self.cone_count() > 0);
+        let resolution = self.map_resolution(self.effects);
         self.effect_maps
             .iter()
             .find(|m| m.resolution == resolution)
