@@ -7,10 +7,18 @@
 #include "common/frame.glsl"
 #include "common/shading.glsl"
 #include "common/box_ray.glsl"
+#ifdef AA_COVERAGE
+#include "common/coverage.glsl"
+#endif
 
 layout(location = 0) out vec4 out_color;
 
 void main() {
+#ifdef AA_COVERAGE
+    // Antialiasing by coverage: only the pixels the glyph covers wholly are drawn here; its
+    // edge pixels are the edge pass's (common/coverage.glsl).
+    if (v_whole == 0u && !pixel_inside(pixel_silhouette(), 0.0)) discard;
+#endif
     BoxRay ray = box_ray();
     vec3 inv_r = 1.0 / v_radii;
     // Unit-sphere frame: o + s·d with s measured in the same units as t (world distance).

@@ -27,6 +27,9 @@ layout(location = 4) in vec4 in_color;
 layout(location = 5) in uint in_record;
 #endif
 
+#ifdef AA_COVERAGE
+#include "common/screen_ellipse.glsl"
+#endif
 layout(location = 0) out vec3 v_local;
 layout(location = 1) flat out vec3 v_eye_local;
 layout(location = 2) flat out vec3 v_radii;
@@ -95,4 +98,7 @@ void main() {
     v_to_world = R;
 #endif
     gl_Position = frame.view_proj * vec4(in_center + R * local, 1.0);
+#ifdef AA_COVERAGE
+    set_coverage_outputs(screen_ellipse(in_center, R, radii), gl_Position);
+#endif
 }

@@ -45,6 +45,9 @@ layout(location = 4) in vec4 in_color;
 layout(location = 5) in uint in_record;
 #endif
 
+#ifdef AA_COVERAGE
+#include "common/screen_ellipse.glsl"
+#endif
 layout(location = 0) out vec3 v_local;     // the pixel's ray meets the quad's plane here
 layout(location = 1) flat out vec3 v_eye_local;
 layout(location = 2) flat out vec3 v_radii;
@@ -60,6 +63,14 @@ layout(location = 12) flat out vec4 v_light_local;  // the light, glyph frame (w
 #endif
 #ifdef DEBUG_OUTPUTS
 layout(location = 6) flat out mat3 v_to_world;
+#endif
+
+#ifdef AA_EDGE
+// The edge pass also draws the pixels just outside the silhouette that it covers partly: its
+// rectangle is a pixel larger all round.
+const float EDGE_PAD_PX = 1.1;
+#else
+const float EDGE_PAD_PX = 0.1;
 #endif
 
 // Rectangle (x0, y0, x1, y1) in NDC of the box {c + R (h ∘ s) : |s|∞ ≤ 1} clipped to view
@@ -136,7 +147,7 @@ void main() {
 #endif
         rect = vec4(mid - half_ndc, mid + half_ndc);
         vec2 pixel = vec2(length(row0), length(row1)) / max(frame.pixels_per_unit, 1e-30);
-        vec2 pad = (rect.zw - rect.xy) * 1e-3 + 0.1 * pixel;
+        vec2 pad = (rect.zw - rect.xy) * 1e-3 + EDGE_PAD_PX * pixel;
         rect += vec4(-pad, pad);
     } else if (box_bounds) {
         rect = clipped_box_rect(c, R, half_size, row0, row1, f, near);
@@ -153,7 +164,7 @@ void main() {
         // hit tolerance, 1e-4 of the glyph's size) at the silhouette.
         // (one pixel is |row0| / a of NDC x and |row1| / a of y, a = pixels_per_unit).
         vec2 pixel = vec2(length(row0), length(row1)) / max(frame.pixels_per_unit, 1e-30);
-        vec2 pad = (rect.zw - rect.xy) * 1e-3 + 0.1 * pixel;
+        vec2 pad = (rect.zw - rect.xy) * 1e-3 + EDGE_PAD_PX * pixel;
         rect += vec4(-pad, pad);
     }
     // Off screen, or nothing in front of the near plane: a degenerate quad draws nothing.
@@ -170,6 +181,11 @@ void main() {
     // nearer the eye than the glyph's size, or that difference loses the direction's precision.
     vec3 across = ndc.x * row0 / dot(row0, row0) + ndc.y * row1 / dot(row1, row1);
     float depth = near_cut ? max(2.0 * near, c_f + reach_f) : c_f;
+#ifdef AA_EDGE
+    // The edge pass (ellipsoid_edge.frag) tests its fragments early at this plane's depth:
+    // the glyph's nearest, so that only fragments wholly behind what is drawn are dropped.
+    depth = max(c_f - reach_f, 1.001 * near);
+#endif
     // Perspective: the corner's ray from the eye; orthographic: from its point on the eye's
     // plane, along f.
     vec3 ray = ORTHOGRAPHIC == 1u ? f : f + across;
@@ -200,4 +216,11 @@ void main() {
 #endif
     gl_Position = visible ? frame.view_proj * vec4(origin + depth * ray, 1.0)
                           : vec4(2.0, 2.0, 0.5, 1.0);
+#ifdef AA_COVERAGE
+    ScreenEllipse outline = screen_ellipse(in_center, R, radii);
+    set_coverage_outputs(outline, gl_Position);
+#ifdef AA_EDGE
+    if (outline.whole) gl_Position = vec4(2.0, 2.0, 0.5, 1.0);  // the glyph pass draws it all
+#endif
+#endif
 }

@@ -15,6 +15,9 @@
 #include "common/frame.glsl"
 #include "common/shading.glsl"
 #include "common/box_ray.glsl"
+#ifdef AA_COVERAGE
+#include "common/coverage.glsl"
+#endif
 
 layout(constant_id = 0) const uint MAX_STEPS = 96u;
 layout(constant_id = 1) const float HIT_EPS = 1e-4;     // in units of the glyph's own size
@@ -37,6 +40,11 @@ float sdf_unit(vec3 p, vec3 inv_r) {
 }
 
 void main() {
+#ifdef AA_COVERAGE
+    // Antialiasing by coverage: only the pixels the glyph covers wholly are drawn here; its
+    // edge pixels are the edge pass's (common/coverage.glsl).
+    if (v_whole == 0u && !pixel_inside(pixel_silhouette(), 0.0)) discard;
+#endif
     BoxRay ray = box_ray();
     vec3 dir = ray.dir;
     vec3 inv_r = 1.0 / v_radii;

@@ -167,6 +167,118 @@ fn only_silhouette_pixels_change() {
     assert_clean(&ctx);
 }
 
+/// Antialiasing by coverage (`aa=coverage`): on two overlapping glyphs and a block of touching
+/// ones, both projections, sdf and analytic in quads and boxes, the silhouette error is at most
+/// half of the error without (measured: 3.2–5.2× less), its 99th percentile no worse, and
+/// every pixel away from the silhouettes (none of the reference's 5×5 around it one) keeps
+/// its colour and depth. Its edge pixels show the depth behind them (it blends, writes none).
+#[test]
+fn coverage_blends_each_edge_by_its_exact_coverage() {
+    let ctx = context();
+    let size = (96, 96);
+    let mut failures = Vec::new();
+    for (name, mut scene) in scenes() {
+        for projection in [Projection::Perspective, Projection::Orthographic] {
+            scene.set_projection(projection);
+            let camera = scene.camera_or_default();
+            let mut r = Renderer::new(&ctx, &scene, size).unwrap();
+            let reference = reference_image(
+                &scene,
+                &r.drawn_camera(&camera),
+                size,
+                r.near_plane(&camera),
+                REFERENCE_SIDE,
+            );
+            for method in ["analytic", "sdf", "analytic:proxy=box", "sdf:proxy=box"] {
+                let method: Method = method.parse().unwrap();
+                r.set_effects(&scene, Effects::NONE).unwrap();
+                let without = r.render(method, &camera).unwrap();
+                let (plain, n) = silhouette_error(&without, &reference);
+                r.set_effects(&scene, Effects::parse("aa=coverage").unwrap())
+                    .unwrap();
+                let with = r.render(method, &camera).unwrap();
+                let (err, _) = silhouette_error(&with, &reference);
+                let label = format!("{name} {projection:?} {method}");
+                eprintln!(
+                    "{label}: mean {:.2}/255 (without {:.2}), p99 {:.1} (without {:.1}) over {n} px",
+                    err.mean, plain.mean, err.p99, plain.p99
+                );
+                if n < 200 || err.mean * 2.0 > plain.mean || err.p99 > plain.p99 + 2.0 {
+                    failures.push(format!(
+                        "{label}: {n} px, mean {:.2} vs {:.2}, p99 {:.1} vs {:.1}",
+                        err.mean, plain.mean, err.p99, plain.p99
+                    ));
+                }
+                let (w, h) = (size.0 as i64, size.1 as i64);
+                let mut interior = 0;
+                for j in 0..h {
+                    for i in 0..w {
+                        let near_edge = (-2..=2).any(|dj| {
+                            (-2..=2).any(|di| {
+                                let (x, y) = (i + di, j + dj);
+                                (0..w).contains(&x)
+                                    && (0..h).contains(&y)
+                                    && reference[(y * w + x) as usize].silhouette
+                            })
+                        });
+                        let k = (j * w + i) as usize;
+                        assert!(with.depth[k].is_finite(), "{label}: depth at {i},{j}");
+                        if near_edge {
+                            continue;
+                        }
+                        interior += 1;
+                        let same = with.rgba[4 * k..4 * k + 3] == without.rgba[4 * k..4 * k + 3];
+                        if !same || with.depth[k] != without.depth[k] {
+                            failures.push(format!("{label}: interior pixel {i},{j} changed"));
+                        }
+                    }
+                }
+                assert!(interior > 1000, "{label}: {interior} interior px");
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert_clean(&ctx);
+}
+
+/// Antialiasing by coverage is refused, with an error naming it, where it has no edge pass:
+/// the splat method, and a scene with cones (which `aa` antialiases).
+#[test]
+fn coverage_is_refused_where_it_does_not_apply() {
+    let ctx = context();
+    let (_, scene) = scenes().remove(0);
+    let camera = scene.camera_or_default();
+    let mut r = Renderer::new(&ctx, &scene, (32, 32)).unwrap();
+    r.set_effects(&scene, Effects::parse("aa=coverage").unwrap())
+        .unwrap();
+    let splat = r
+        .render("splat".parse().unwrap(), &camera)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        splat.contains("aa=coverage") && splat.contains("splat"),
+        "{splat}"
+    );
+    let mut with_cones = scene.clone();
+    with_cones
+        .cones
+        .push(cone(DVec3::ZERO, DVec3::Y, 20.0, 0.5, Vec3::ONE));
+    let mut r = Renderer::new(&ctx, &with_cones, (32, 32)).unwrap();
+    let cones = r
+        .set_effects(&with_cones, Effects::parse("aa=coverage").unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        cones.contains("aa=coverage") && cones.contains("cone"),
+        "{cones}"
+    );
+    // Without it both draw.
+    r.set_effects(&with_cones, Effects::parse("aa").unwrap())
+        .unwrap();
+    r.render("analytic".parse().unwrap(), &camera).unwrap();
+    assert_clean(&ctx);
+}
+
 /// Over a slice underlay the silhouettes blend with the underlay as drawn, not with the
 /// background colour: two glyphs over a uniform grey underlay give, pixel for pixel (within
 /// 1/255), the image of the same glyphs over a background of that grey (the scene's own
@@ -299,8 +411,9 @@ fn worse_than_without(
     })
 }
 
-/// The extremes with antialiasing (and with it and both map effects): needles, disks, tiny and
-/// huge glyphs, a huge glyph beside tiny ones, the eye inside a glyph. Depth stays finite, and
+/// The extremes with antialiasing, recast and by coverage (and with either and both map
+/// effects): needles, disks, tiny and huge glyphs, a huge glyph beside tiny ones, the eye
+/// inside a glyph. Depth stays finite, and
 /// the silhouettes are no worse than without antialiasing, on average and at the 99th
 /// percentile (sub-pixel glyphs that no pixel centre sees stay missing in both). From inside a
 /// glyph only its inner side shows, no silhouette: the image is the one without.
@@ -319,16 +432,25 @@ fn extremes_stay_finite_and_no_worse() {
             r.set_effects(&scene, Effects::NONE).unwrap();
             let without = r.render(method, &camera).unwrap();
             let (plain, n) = silhouette_error(&without, &reference);
-            for list in ["aa", "aa,ao,shadows"] {
+            let lists: &[&str] = match method {
+                Method::Splat(_) => &["aa", "aa,ao,shadows"],
+                _ => &[
+                    "aa",
+                    "aa,ao,shadows",
+                    "aa=coverage",
+                    "aa=coverage,ao,shadows",
+                ],
+            };
+            for &list in lists {
                 r.set_effects(&scene, Effects::parse(list).unwrap())
                     .unwrap();
                 let with = r.render(method, &camera).unwrap();
                 assert!(with.depth.iter().all(|d| d.is_finite()), "{name}: depth");
-                if list != "aa" {
+                if list.contains("ao") {
                     continue;
                 }
                 let (err, _) = silhouette_error(&with, &reference);
-                let label = format!("{name} {method}");
+                let label = format!("{name} {method} {list}");
                 if name == "eye inside a glyph" {
                     assert_eq!(n, 0, "{name}");
                     assert_eq!(with.rgba, without.rgba, "{name}");

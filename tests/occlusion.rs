@@ -199,6 +199,18 @@ fn effects_under_occlusion_culling_are_the_unculled_ones() {
             .any(|p| p.ends_with("with aa,ao,shadows, listed")),
         "{pipelines:?}"
     );
+    // Antialiasing by coverage is refused under occlusion culling, naming both.
+    culled
+        .set_effects(&scene, Effects::parse("aa=coverage").unwrap())
+        .unwrap();
+    let why = culled
+        .render("analytic".parse().unwrap(), &cameras[0].1)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        why.contains("aa=coverage") && why.contains("occlusion"),
+        "{why}"
+    );
     // Without effects the culled draws are the plain ones again.
     culled.set_effects(&scene, Effects::NONE).unwrap();
     plain.set_effects(&scene, Effects::NONE).unwrap();

@@ -98,6 +98,22 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
             add(&["ellipsoid_quad.vert"], quad.clone());
             add(&files, quad);
         }
+        // Antialiasing by coverage (render/edge_blend.rs) with each subset of the map effects:
+        // the glyph pass (sdf and analytic, in boxes and quads) drawing the inside pixels, and
+        // the edge pass in quads around them (not under occlusion culling: refused).
+        for set in 0..4u32 {
+            let mut glyph = with(&map_defines(set & 1 != 0, set & 2 != 0));
+            glyph.push(("AA_COVERAGE", "1"));
+            let files = ["ellipsoid_sdf.frag", "ellipsoid_analytic.frag"];
+            add(&["ellipsoid_box.vert"], glyph.clone());
+            add(&files, glyph.clone());
+            let mut edge = glyph.clone();
+            edge.push(("AA_EDGE", "1"));
+            add(&["ellipsoid_quad.vert", "ellipsoid_edge.frag"], edge);
+            glyph.push(("QUAD_PROXY", "1"));
+            add(&["ellipsoid_quad.vert"], glyph.clone());
+            add(&files, glyph);
+        }
         // The compute splat (render/splat.rs): its march, the resolve pass, and the raster half
         // for the glyphs too large to splat, in quads.
         let marches: [(&str, Vec<(&'static str, &'static str)>); 3] = [

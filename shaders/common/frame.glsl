@@ -15,6 +15,15 @@
 #if defined(EFFECT_MAPS) || defined(EFFECT_AA)
 #define GLYPH_INDEX 1  // the glyph's record index reaches the fragment (v_glyph)
 #endif
+#ifdef AA_COVERAGE
+#extension GL_EXT_buffer_reference : require
+#extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
+// Antialiasing by coverage's copy of the depth the glyph pass drew (engine:
+// render::edge_blend), which the edge pass tests its fragments against exactly.
+layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer EdgeDepth {
+    float px[];
+};
+#endif
 layout(push_constant) uniform Frame {
     mat4 view_proj;   // reversed-Z: depth = near / view depth (orthographic: see ortho_depth)
     vec4 eye_near;    // xyz eye, w near-plane distance
@@ -25,7 +34,7 @@ layout(push_constant) uniform Frame {
 #ifdef SPLAT_PARAMS
     Instances splat_instances;  // the compute visibility path's records
     RasterList splat_raster;    // and the glyphs it left to the raster half (and the effects')
-#elif defined(EFFECT_MAPS) || defined(EFFECT_AA)
+#elif defined(EFFECT_MAPS) || defined(EFFECT_AA) || defined(AA_COVERAGE)
     // engine: render::effect_maps::EffectFrameConstants
 #ifdef EFFECT_MAPS
     EffectMaps effect_maps;     // every glyph's AO/shadow map (engine: render::effect_maps)
@@ -34,6 +43,8 @@ layout(push_constant) uniform Frame {
 #endif
 #ifdef EFFECT_AA
     AaVisibility aa_vis;        // nearest glyph per pixel (engine: render::antialias)
+#elif defined(AA_EDGE)
+    EdgeDepth edge_depth;       // the depth drawn (engine: render::edge_blend)
 #else
     uint64_t no_aa_vis;
 #endif
@@ -63,7 +74,7 @@ AaVisibility frame_aa_vis() {
 }
 #endif
 
-#if defined(EFFECT_MAPS) || defined(EFFECT_AA)
+#if defined(EFFECT_MAPS) || defined(EFFECT_AA) || defined(AA_COVERAGE)
 // The effect maps' resolution N.
 uint effect_map_resolution() {
     return floatBitsToUint(frame.background.w) & 0xFFu;

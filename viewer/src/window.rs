@@ -493,9 +493,15 @@ impl Viewer {
                     Action::ToggleAo => effects.ao = !effects.ao,
                     Action::ToggleShadows => effects.shadows = !effects.shadows,
                     _ => {
+                        // Back on, the antialiasing the command line asked for (`aa=N`,
+                        // `aa=coverage`), else the default.
                         effects.aa = match effects.aa {
                             Some(_) => None,
-                            None => Some(Effects::DEFAULT_AA_SAMPLES),
+                            None => self
+                                .options
+                                .effects
+                                .aa
+                                .or(Some(Effects::DEFAULT_AA_SAMPLES)),
                         }
                     }
                 }

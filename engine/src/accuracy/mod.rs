@@ -115,7 +115,8 @@ pub struct AccuracyRow {
 /// One effect of one `accuracy` row (README, "Effects").
 #[derive(Debug, Clone, Serialize)]
 pub struct EffectRow {
-    /// `ao`, `shadows` or `aa`.
+    /// `ao`, `shadows`, `aa` (recast with `samples` per silhouette pixel) or `aa=coverage`
+    /// (render::edge_blend).
     pub effect: String,
     /// The map resolution N (ao, shadows; absent for aa).
     #[serde(skip_serializing_if = "is_zero")]
@@ -569,10 +570,11 @@ pub fn run(
                 let (without, _) = antialiasing::silhouette_error(&img, reference);
                 let gpu_ms_p50 =
                     time_with_effects(ctx, &mut timer, scene, aa, method, &camera, frames)?;
+                let coverage = aa.aa_coverage();
                 row.effects.push(EffectRow {
-                    effect: "aa".into(),
+                    effect: if coverage { "aa=coverage" } else { "aa" }.into(),
                     map: 0,
-                    samples: Some(samples),
+                    samples: (!coverage).then_some(samples),
                     err_255,
                     err_without_255: Some(without),
                     pixels,

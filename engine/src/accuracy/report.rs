@@ -93,7 +93,13 @@ pub fn markdown_table(rows: &[AccuracyRow]) -> String {
                     "| {} | {} | {} | {:.2} / {:.2} | {} | {} | {} / {} | {:.0} | {} |\n",
                     r.method,
                     e.effect,
-                    e.samples.unwrap_or(e.map),
+                    e.samples.map_or(
+                        match e.map {
+                            0 => "–".to_string(),
+                            n => n.to_string(),
+                        },
+                        |n| n.to_string()
+                    ),
                     e.err_255.mean,
                     e.err_255.p99,
                     without,
@@ -146,7 +152,9 @@ fn fill_csv(path: &Path, out: &mut dyn std::io::Write, rows: &[AccuracyRow]) -> 
             effect_cell(r, "shadows", |e| {
                 e.gpu_ms_p50.map(|g| format!("{g:.3}")).unwrap_or_default()
             }),
-            effect_cell(r, "aa", |e| e.samples.unwrap_or(0).to_string()),
+            effect_cell(r, "aa", |e| {
+                e.samples.map_or("coverage".to_string(), |n| n.to_string())
+            }),
             effect_cell(r, "aa", |e| format!("{:.3}", e.err_255.mean)),
             effect_cell(r, "aa", |e| format!("{:.3}", e.err_255.p99)),
             effect_cell(r, "aa", |e| {
@@ -166,11 +174,12 @@ fn fill_csv(path: &Path, out: &mut dyn std::io::Write, rows: &[AccuracyRow]) -> 
     w.flush().map_err(|e| Error::io(path, e))
 }
 
-/// One effect's value of a row as text, empty when the row has no such effect.
+/// One effect's value of a row as text, empty when the row has no such effect (`aa` also
+/// finds `aa=coverage`: one antialiasing per run).
 fn effect_cell(r: &AccuracyRow, effect: &str, f: impl Fn(&EffectRow) -> String) -> String {
     r.effects
         .iter()
-        .find(|e| e.effect == effect)
+        .find(|e| e.effect == effect || (effect == "aa" && e.effect == "aa=coverage"))
         .map(f)
         .unwrap_or_default()
 }

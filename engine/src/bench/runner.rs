@@ -833,6 +833,8 @@ fn summarize_cell(cell: &Cell, size: (u32, u32), map_resolution: u32) -> CellRes
             .map(|&n| n as usize * 12 + (2 * n as usize - 4) * 3 * 4)
             .sum(),
     } + match cell.effects.aa {
+        // Antialiasing by coverage's copy of the depth drawn.
+        Some(Effects::AA_COVERAGE) => 4 * pixels,
         // Antialiasing's visibility words.
         Some(_) => 8 * pixels,
         None => 0,

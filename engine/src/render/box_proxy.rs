@@ -74,6 +74,9 @@ pub enum ProxyShader {
         /// γ × 100.
         gamma_x100: u32,
     },
+    /// The edge pass of antialiasing by coverage (`aa=coverage`, render::edge_blend): each
+    /// ellipsoid's partly covered pixels, blended over what is drawn; always in quads.
+    Edge,
     /// Uncertainty cones (their own records and vertex shader), sphere-traced with these
     /// steps and hit epsilon.
     Cone {
@@ -91,6 +94,7 @@ impl ProxyShader {
             ProxyShader::Sdf(s) => format!("sdf[{}]", s.march_label()),
             ProxyShader::Analytic => "analytic".into(),
             ProxyShader::Bare => "boxes".into(),
+            ProxyShader::Edge => "coverage edges".into(),
             ProxyShader::Superquadric { gamma_x100 } => {
                 format!("superquadric[gamma={}]", *gamma_x100 as f64 / 100.0)
             }
@@ -146,6 +150,11 @@ impl ProxyPass {
             ProxyShader::Sdf(s) => ("ellipsoid_sdf.frag", SdfConstants::from(s).values()),
             ProxyShader::Analytic => ("ellipsoid_analytic.frag", Vec::new()),
             ProxyShader::Bare => ("box_flat.frag", Vec::new()),
+            ProxyShader::Edge => {
+                proxy = Proxy::Quad;
+                vertex_shader = "ellipsoid_quad.vert";
+                ("ellipsoid_edge.frag", Vec::new())
+            }
             ProxyShader::Superquadric { gamma_x100 } => (
                 "superquadric_sdf.frag",
                 SuperquadricConstants::with_gamma(gamma_x100 as f32 / 100.0).values(),
@@ -162,13 +171,16 @@ impl ProxyPass {
             }
         };
         let mut defines = attachments.defines().to_vec();
-        if proxy == Proxy::Quad {
+        if proxy == Proxy::Quad && shader != ProxyShader::Edge {
             defines.push(("QUAD_PROXY", "1"));
             if matches!(shader, ProxyShader::Superquadric { .. }) {
                 defines.push(("QUAD_BOUNDS_BOX", "1"));
             }
         }
         defines.extend(effects.shader_defines());
+        if shader == ProxyShader::Edge {
+            defines.push(("AA_EDGE", "1"));
+        }
         let listed_origins = listed_origins && effects.any();
         if listed_origins {
             defines.push(("LISTED_ORIGINS", "1"));
@@ -208,7 +220,7 @@ impl ProxyPass {
                 push_constant_size,
                 specialization: &spec,
                 orthographic: projection == Projection::Orthographic,
-                overlay: false,
+                overlay: shader == ProxyShader::Edge,
             },
         )?;
         let box_indices = box_indices();

@@ -4,6 +4,7 @@
 pub mod antialias;
 pub mod box_proxy;
 pub mod culling;
+pub mod edge_blend;
 pub mod effect_maps;
 pub mod instances;
 pub mod label_overlay;
@@ -38,6 +39,7 @@ use crate::vk::{Context, Image};
 use antialias::AntialiasPass;
 use box_proxy::{ProxyPass, ProxyShader};
 use culling::{visible_ranges, Brick, BrickSorter, Frustum};
+use edge_blend::EdgeDepth;
 use effect_maps::{EffectFrameConstants, EffectMaps};
 use instances::InstanceBuffer;
 use label_overlay::LabelPass;
@@ -115,6 +117,9 @@ pub struct Renderer {
     effect_params: Option<EffectParams>,
     /// Antialiasing's visibility words, listing and shading passes, built when `aa` is first drawn.
     antialias: Option<AntialiasPass>,
+    /// Antialiasing by coverage's copy of the depth drawn, built when `aa=coverage` is first
+    /// drawn.
+    edge_depth: Option<EdgeDepth>,
 }
 
 impl Renderer {
@@ -193,6 +198,7 @@ impl Renderer {
             effect_maps: Vec::new(),
             effect_params: None,
             antialias: None,
+            edge_depth: None,
         })
     }
 
@@ -299,6 +305,13 @@ impl Renderer {
     /// methods, ambient occlusion and shadows also to the polygons, with any culling; the
     /// scene's cones are drawn with the frame's effects.
     pub fn set_effects(&mut self, scene: &Scene, effects: Effects) -> Result<()> {
+        if self.cones.is_some() && effects.aa_coverage() {
+            return Err(crate::error::Error::Usage(format!(
+                "--effects {effects}: antialiasing by coverage (aa=coverage) has no edge pass \
+                 for cones, and this scene has {} (aa or aa=N antialias cones)",
+                self.cone_count()
+            )));
+        }
         if effects.maps() {
             let params = *self
                 .effect_params
@@ -325,7 +338,7 @@ impl Renderer {
                 )?);
             }
         }
-        if effects.aa.is_some() && !self.target.storage {
+        if effects.aa_recast() && !self.target.storage {
             // Antialiasing's shading pass writes the colour image from a compute shader.
             let size = self.size();
             self.target = RenderTarget::with_storage(
@@ -395,6 +408,8 @@ impl Renderer {
     pub fn supports_effects(method: Method, effects: Effects) -> bool {
         match method {
             Method::Poly(_) | Method::PolyAuto => effects.aa.is_none(),
+            // Antialiasing by coverage: the ellipsoids' raster methods (render::edge_blend).
+            Method::Splat(_) if effects.aa_coverage() => false,
             _ => Self::has_effects(method) || !effects.any(),
         }
     }
@@ -405,6 +420,10 @@ impl Renderer {
             return None;
         }
         Some(match method {
+            Method::Splat(_) => format!(
+                "--effects {effects}: antialiasing by coverage (aa=coverage) applies to the sdf \
+                 and analytic methods, not {method} (splat has aa and aa=N)"
+            ),
             Method::Poly(_) | Method::PolyAuto => format!(
                 "--effects {effects}: antialiasing (aa) applies to the sdf, analytic and splat \
                  methods, not {method} (polygon glyphs have ao and shadows)"
@@ -528,6 +547,9 @@ impl Renderer {
             if let Some(a) = &mut self.antialias {
                 a.resize(&self.ctx, size, &self.target.color)?;
             }
+            if let Some(d) = &mut self.edge_depth {
+                d.resize(&self.ctx, size)?;
+            }
         }
         Ok(())
     }
@@ -539,6 +561,16 @@ impl Renderer {
             Self::effects_refusal(method, self.effects),
         ) {
             return Err(crate::error::Error::Usage(why));
+        }
+        if self.occlusion_culls(method) && self.effects_for(method).aa_coverage() {
+            // Its edges blend in draw order, and occlusion culling's two lists draw the glyphs in
+            // another order than the bricks: not the frustum-culled image where several glyphs'
+            // edges share a pixel (thousands of pixels in tests/occlusion.rs's dense grid).
+            return Err(crate::error::Error::Usage(format!(
+                "--effects {}: antialiasing by coverage (aa=coverage) is not drawn under \
+                 occlusion culling (--cull occlusion); use --cull frustum or aa",
+                self.effects
+            )));
         }
         let cone_variant = self.cone_effects(method).shader_variant();
         if self.cones.is_some()
@@ -558,7 +590,10 @@ impl Renderer {
             )?);
         }
         let effects = self.frame_effects(method);
-        if effects.aa.is_some() {
+        if effects.aa_coverage() && self.ellipsoids.is_some() && self.edge_depth.is_none() {
+            self.edge_depth = Some(EdgeDepth::new(&self.ctx, self.size())?);
+        }
+        if effects.aa_recast() {
             if self.antialias.is_none() {
                 self.antialias = Some(AntialiasPass::new(
                     &self.ctx,
@@ -592,21 +627,27 @@ impl Renderer {
         }
         if let Some((shader, proxy)) = proxy_shader(method) {
             let variant = effects.shader_variant();
-            if !self.proxies.iter().any(|p| {
-                p.shader == shader
-                    && p.proxy == proxy
-                    && p.effects == variant
-                    && p.listed_origins == listed
-            }) {
-                self.proxies.push(ProxyPass::new(
-                    &self.ctx,
-                    shader,
-                    proxy,
-                    self.target.attachments,
-                    self.projection,
-                    variant,
-                    listed,
-                )?);
+            let mut passes = vec![(shader, proxy)];
+            if effects.aa_coverage() {
+                passes.push((ProxyShader::Edge, Proxy::Quad));
+            }
+            for (shader, proxy) in passes {
+                if !self.proxies.iter().any(|p| {
+                    p.shader == shader
+                        && p.proxy == proxy
+                        && p.effects == variant
+                        && p.listed_origins == listed
+                }) {
+                    self.proxies.push(ProxyPass::new(
+                        &self.ctx,
+                        shader,
+                        proxy,
+                        self.target.attachments,
+                        self.projection,
+                        variant,
+                        listed,
+                    )?);
+                }
             }
         }
         match method {
@@ -722,7 +763,7 @@ impl Renderer {
         let mut enc = enc.label(&format!("draw {method}"));
         // The compute half of `splat` runs before rendering begins.
         let effects = self.frame_effects(method);
-        let antialias = self.antialias.as_ref().filter(|_| effects.aa.is_some());
+        let antialias = self.antialias.as_ref().filter(|_| effects.aa_recast());
         if let Some(aa) = antialias {
             // The listing and shading passes read what every glyph fragment (and the splat)
             // recorded: a rendering of its own, then compute, then rendering again.
@@ -752,6 +793,12 @@ impl Renderer {
             self.record_ellipsoids(&mut pass, method, camera, &frame, splat);
             pass
         };
+        if let (true, Some(depth)) = (effects.aa_coverage(), &self.edge_depth) {
+            drop(pass);
+            depth.record_copy(&mut enc, &self.target);
+            pass = self.target.resume(&mut enc);
+            self.record_coverage_edges(&mut pass, method, camera, &frame, depth);
+        }
         self.record_cones(&mut pass, method, &frame, antialias);
         if let Some(aa) = antialias {
             drop(pass);
@@ -770,6 +817,41 @@ impl Renderer {
         if let Some(labels) = self.labels.as_ref().filter(|_| self.show_labels) {
             labels.draw(&mut pass, camera, self.size());
         }
+    }
+
+    /// Antialiasing by coverage (`aa=coverage`): after every ellipsoid is drawn and the depth
+    /// copied (`depth`), their edge pass (render::edge_blend) over the same glyphs, the
+    /// visible bricks (never under occlusion culling: `prepare` refuses it).
+    fn record_coverage_edges(
+        &self,
+        pass: &mut RenderPass<'_, '_>,
+        method: Method,
+        camera: &Camera,
+        frame: &FrameConstants,
+        depth: &EdgeDepth,
+    ) {
+        let effects = self.effects_for(method);
+        let Some(glyphs) = self.ellipsoids.as_ref().filter(|_| effects.aa_coverage()) else {
+            return;
+        };
+        let Some(p) = self.proxies.iter().find(|p| {
+            p.shader == ProxyShader::Edge
+                && p.effects == effects.shader_variant()
+                && !p.listed_origins
+        }) else {
+            return;
+        };
+        let maps = self.effect_maps().filter(|_| effects.maps());
+        let push = EffectFrameConstants::new(frame, maps, Some(depth.address()), self.size().0);
+        let (w, h) = self.size();
+        let ranges = match self.culling {
+            Culling::None => vec![(0, glyphs.count)],
+            _ => {
+                let frustum = Frustum::new(camera, w as f64 / h as f64, self.near_plane(camera));
+                visible_ranges(&self.bricks, &frustum)
+            }
+        };
+        p.draw(pass, &push, glyphs, &ranges);
     }
 
     /// The cones' draw in a frame of `method`, shown or not (a viewer toggles them), with the
@@ -870,7 +952,7 @@ impl Renderer {
                         let aa = self
                             .antialias
                             .as_ref()
-                            .filter(|_| effects.aa.is_some())
+                            .filter(|_| effects.aa_recast())
                             .map(|a| a.visibility_address());
                         let push = EffectFrameConstants::new(&frame, maps, aa, w);
                         p.draw(pass, &push, glyphs, &ranges);

@@ -48,7 +48,8 @@ pub struct Effects {
     /// with cones.
     pub map: Option<u32>,
     /// Antialiasing: silhouette pixels cast again exactly with this many shaded samples each
-    /// (render::antialias); `None`: off.
+    /// (render::antialias), or [`Effects::AA_COVERAGE`]: each glyph's own edge fragments
+    /// blended by their analytic coverage (render::edge_blend); `None`: off.
     pub aa: Option<u32>,
 }
 
@@ -67,6 +68,11 @@ impl Effects {
     pub const DEFAULT_AA_SAMPLES: u32 = 8;
     /// Most samples per silhouette pixel accepted (`aa=N`).
     pub const MAX_AA_SAMPLES: u32 = 64;
+    /// `aa=coverage`: no recasting; each glyph's edge pixels are drawn in a second, blended
+    /// pass with the pixel's exact coverage by the glyph and one shading at the covered part's
+    /// centroid (README, "Antialiasing": cheaper, less exact). Stored as one sample per glyph
+    /// and pixel, which `aa=N` (N ≥ 2) never is.
+    pub const AA_COVERAGE: u32 = 1;
 
     /// No effect.
     pub const NONE: Effects = Effects {
@@ -81,6 +87,16 @@ impl Effects {
         self.maps() || self.aa.is_some()
     }
 
+    /// Whether antialiasing recasts the silhouette pixels (`aa`, `aa=N`: render::antialias).
+    pub fn aa_recast(&self) -> bool {
+        self.aa.is_some_and(|n| n != Self::AA_COVERAGE)
+    }
+
+    /// Whether antialiasing blends each glyph's edge by its coverage (`aa=coverage`).
+    pub fn aa_coverage(&self) -> bool {
+        self.aa == Some(Self::AA_COVERAGE)
+    }
+
     /// Whether an effect that reads the per-glyph maps (ambient occlusion, shadows) is on.
     pub fn maps(&self) -> bool {
         self.ao || self.shadows
@@ -93,7 +109,10 @@ impl Effects {
             ao: self.ao,
             shadows: self.shadows,
             map: None,
-            aa: self.aa.map(|_| Self::DEFAULT_AA_SAMPLES),
+            aa: self.aa.map(|n| match n {
+                Self::AA_COVERAGE => n,
+                _ => Self::DEFAULT_AA_SAMPLES,
+            }),
         }
     }
 
@@ -110,8 +129,11 @@ impl Effects {
         if self.shadows {
             d.push(("EFFECT_SHADOWS", "1"));
         }
-        if self.aa.is_some() {
+        if self.aa_recast() {
             d.push(("EFFECT_AA", "1"));
+        }
+        if self.aa_coverage() {
+            d.push(("AA_COVERAGE", "1"));
         }
         d
     }
@@ -129,7 +151,8 @@ impl Effects {
         })
     }
 
-    /// Parses a comma-separated list: `aa`, `aa=N`, `ao`, `shadows`, `map=N`, or `none`.
+    /// Parses a comma-separated list: `aa`, `aa=N`, `aa=coverage`, `ao`, `shadows`, `map=N`,
+    /// or `none`.
     pub fn parse(list: &str) -> Result<Effects> {
         let mut e = Effects::NONE;
         for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
@@ -138,12 +161,13 @@ impl Effects {
                 "ao" => e.ao = true,
                 "shadows" => e.shadows = true,
                 "aa" => e.aa = Some(Self::DEFAULT_AA_SAMPLES),
+                "aa=coverage" => e.aa = Some(Self::AA_COVERAGE),
                 _ if item.starts_with("aa=") => match item[3..].parse::<u32>() {
                     Ok(n) if (2..=Self::MAX_AA_SAMPLES).contains(&n) => e.aa = Some(n),
                     _ => {
                         return Err(Error::Usage(format!(
                             "--effects {item}: the samples per silhouette pixel must be an \
-                             integer in 2..={}",
+                             integer in 2..={} (or aa=coverage)",
                             Self::MAX_AA_SAMPLES
                         )))
                     }
@@ -161,8 +185,8 @@ impl Effects {
                     },
                     None => {
                         return Err(Error::Usage(format!(
-                            "--effects: unknown effect {item:?} (available: aa, aa=N, ao, \
-                             shadows, map=N, none)"
+                            "--effects: unknown effect {item:?} (available: aa, aa=N, \
+                             aa=coverage, ao, shadows, map=N, none)"
                         )))
                     }
                 },
@@ -182,6 +206,7 @@ impl fmt::Display for Effects {
         let mut parts = Vec::new();
         match self.aa {
             Some(Self::DEFAULT_AA_SAMPLES) => parts.push("aa".to_string()),
+            Some(Self::AA_COVERAGE) => parts.push("aa=coverage".to_string()),
             Some(n) => parts.push(format!("aa={n}")),
             None => {}
         }
@@ -447,8 +472,17 @@ mod tests {
         );
         assert_eq!(Effects::parse(&e.to_string()).unwrap(), e);
         assert_eq!(e.without_aa(), Effects::parse("ao").unwrap());
+        let c = Effects::parse("aa=coverage,shadows").unwrap();
+        assert!(c.aa_coverage() && !c.aa_recast() && c.shadows);
+        assert_eq!(c.to_string(), "aa=coverage,shadows");
+        assert_eq!(Effects::parse(&c.to_string()).unwrap(), c);
+        assert_eq!(c.shader_variant(), c);
+        assert!(c.shader_defines().contains(&("AA_COVERAGE", "1")));
+        assert!(!c.shader_defines().contains(&("EFFECT_AA", "1")));
+        assert!(e.aa_recast() && !e.aa_coverage());
         for bad in [
-            "aa=1", "aa=65", "aa=x", "ao,fog", "ao,map=1", "ao,map=x", "map=8", "aa,map=8",
+            "aa=1", "aa=65", "aa=x", "aa=cover", "ao,fog", "ao,map=1", "ao,map=x", "map=8",
+            "aa,map=8",
         ] {
             let m = Effects::parse(bad).unwrap_err().to_string();
             assert!(m.contains("--effects"), "{bad}: {m}");

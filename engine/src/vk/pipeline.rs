@@ -83,7 +83,8 @@ pub struct GraphicsPipelineDesc<'a> {
     /// ORTHOGRAPHIC ([`ORTHOGRAPHIC_CONSTANT_ID`]): built for an orthographic camera.
     pub orthographic: bool,
     /// Drawn over what is there: each attachment blended by its output's alpha (0 keeps the
-    /// pixel: `discard` costs a CPU rasterizer the whole shader), the alpha itself kept.
+    /// pixel: `discard` costs a CPU rasterizer the whole shader), the alpha itself kept, and
+    /// depth tested but not written (what is drawn later still shows behind it).
     pub overlay: bool,
 }
 
@@ -168,7 +169,7 @@ impl Pipeline {
             .rasterization_samples(vk::SampleCountFlags::TYPE_1);
         let depth = vk::PipelineDepthStencilStateCreateInfo::default()
             .depth_test_enable(true)
-            .depth_write_enable(true)
+            .depth_write_enable(!desc.overlay)
             .depth_compare_op(desc.depth_compare);
         // An overlay blends every attachment alike (independentBlend is not required): its
         // shader writes alpha 0 wherever an attachment is to be kept.

@@ -1,0 +1,82 @@
+//! Antialiasing by coverage (`--effects aa=coverage`; README, "Antialiasing"): the cheaper,
+//! less exact alternative to recasting the silhouette pixels (`aa`, render::antialias).
+//!
+//! Each ellipsoid's vertex shader finds its exact outline on screen, an ellipse
+//! (shaders/common/screen_ellipse.glsl). The glyph pass then draws only the pixels the glyph
+//! covers wholly; the others, partly covered, show what lies behind them. After every glyph is
+//! drawn the depth is copied here, and an edge pass draws each glyph again in a quad a pixel
+//! larger than its outline: each partly covered pixel gets the glyph shaded once, exactly, at
+//! the covered part's centroid, blended over what is drawn by the pixel's exact coverage
+//! (shaders/common/coverage.glsl, shaders/ellipsoid_edge.frag). So an edge blends over the
+//! background and over other glyphs alike, without sorting and without a second layer.
+//!
+//! The edge pass's quads lie at each glyph's nearest depth and are tested early against the
+//! depth drawn (fragments wholly behind what is drawn are never shaded: most of a dense
+//! field's); each surviving fragment then compares its own exact depth, at the centroid
+//! point, with the copy (it writes no depth, so that what it blends over stays testable).
+//!
+//! Nothing of it exists without `aa=coverage`: no copy, no edge pipeline, no test in the glyph
+//! shaders. Not antialiased by it: cones (refused: `aa` antialiases them), the crossing where
+//! two glyphs cut each other (a hard step); edges of two glyphs in one pixel blend in draw
+//! order, which is why it is refused under occlusion culling (its lists' order is not the
+//! bricks', so the image would not be the frustum-culled one).
+
+use std::sync::Arc;
+
+use ash::vk;
+use gpu_allocator::MemoryLocation;
+
+use super::target::RenderTarget;
+use crate::error::Result;
+use crate::vk::command::Encoder;
+use crate::vk::{Buffer, Context};
+
+/// The depth drawn by the glyph pass, copied for the edge pass's exact test.
+pub struct EdgeDepth {
+    depth: Buffer,
+    size: (u32, u32),
+}
+
+impl EdgeDepth {
+    /// A copy buffer for a target of `size` pixels (4 bytes each).
+    pub fn new(ctx: &Arc<Context>, size: (u32, u32)) -> Result<Self> {
+        use vk::BufferUsageFlags as U;
+        let depth = Buffer::new(
+            ctx,
+            "coverage antialiasing: depth drawn",
+            size.0 as u64 * size.1 as u64 * 4,
+            U::STORAGE_BUFFER | U::SHADER_DEVICE_ADDRESS | U::TRANSFER_DST,
+            MemoryLocation::GpuOnly,
+        )?;
+        Ok(EdgeDepth { depth, size })
+    }
+
+    /// The same for a new target size; nothing when unchanged.
+    pub fn resize(&mut self, ctx: &Arc<Context>, size: (u32, u32)) -> Result<()> {
+        if size != self.size {
+            *self = EdgeDepth::new(ctx, size)?;
+        }
+        Ok(())
+    }
+
+    /// Copies `target`'s depth between two renderings (the caller ends one and resumes after)
+    /// and makes the copy visible to the edge pass's fragment shader; after the previous
+    /// frame's edge pass has read the last copy.
+    pub fn record_copy(&self, enc: &mut Encoder<'_>, target: &RenderTarget) {
+        use vk::{AccessFlags2 as A, PipelineStageFlags2 as S};
+        enc.memory_barrier(
+            (S::FRAGMENT_SHADER, A::SHADER_STORAGE_READ),
+            (S::COPY, A::TRANSFER_WRITE),
+        );
+        target.copy_depth(enc, &self.depth);
+        enc.memory_barrier(
+            (S::COPY, A::TRANSFER_WRITE),
+            (S::FRAGMENT_SHADER, A::SHADER_STORAGE_READ),
+        );
+    }
+
+    /// Device address of the copy (the edge pass's push constants).
+    pub fn address(&self) -> u64 {
+        self.depth.device_address()
+    }
+}

@@ -1,0 +1,89 @@
+// The exact silhouette of an ellipsoid on screen, once per glyph in the vertex shader, for
+// antialiasing by coverage (common/coverage.glsl reads it per fragment). Vertex stage only.
+//
+// Screen coordinates here are pixels from the screen's centre along NDC x and y (so a unit is
+// one pixel in each axis whichever way the framebuffer's y runs). Under the projection P
+// (3×4, homogeneous) the outline of the ellipsoid {c + M s : |s| = 1} (M = R Λ) is the conic
+// whose dual is P Q* Pᵀ = K Kᵀ − e eᵀ, with K = P₃ M (the first three columns of P times M)
+// and e = P (c, 1): the dual of the ellipse {x : (x − m)ᵀ Σ⁻¹ (x − m) = 1} is, scaled to −1 in
+// its corner, [[Σ − m mᵀ, −m], [−mᵀ, −1]]. Everything is taken relative to the centre's own
+// projection p0 (e' = (0, 0, e_z) exactly), which keeps small glyphs far from the screen's
+// centre free of cancellation. Exact for both projections (orthographic: K's last row is 0).
+// The projection is assumed symmetric (no off-axis shift): rows 0 and 1 of view_proj are then
+// the camera's right and up, scaled.
+
+layout(location = 13) noperspective out vec2 v_rel;   // the pixel minus the outline's centre
+layout(location = 14) flat out vec3 v_conic;         // Σ⁻¹ as (xx, xy, yy), pixels⁻²
+layout(location = 15) flat out vec3 v_pixel_dx;      // per pixel along x: the ray's point on
+layout(location = 16) flat out vec3 v_pixel_dy;      // the centre's view plane, glyph frame
+layout(location = 17) flat out uint v_whole;         // 1: drawn whole by the glyph pass
+
+struct ScreenEllipse {
+    vec2 centre;     // the outline's centre, screen pixels from the screen's centre
+    vec3 sigma;      // Σ as (xx, xy, yy), pixels²: the outline is {x : |x − centre|_Σ⁻¹ = 1}
+    vec3 conic;      // Σ⁻¹ as (xx, xy, yy)
+    vec3 pixel_dx;   // per pixel along x and y: the ray's point on the centre's view plane,
+    vec3 pixel_dy;   // glyph frame
+    vec3 right, up;  // the camera's right and up (scene frame): screen x and y
+    float ppu;       // pixels per scene unit at unit view depth (orthographic: at any)
+    float z0;        // the centre's view depth
+    bool whole;      // drawn whole by the glyph pass (see screen_ellipse)
+};
+
+// The outline of the glyph at `center` (scene coordinates) with rotation R and radii. A glyph
+// the near plane reaches (or whose box it cuts, which the box proxy draws inside out), or
+// without an outline, is drawn whole by the glyph pass, unantialiased, and not by the edge
+// pass: the same decision from the same data in both passes' vertex shaders.
+ScreenEllipse screen_ellipse(vec3 center, mat3 R, vec3 radii) {
+    mat4 vp = frame.view_proj;
+    vec4 row0 = vec4(vp[0][0], vp[1][0], vp[2][0], vp[3][0]);
+    vec4 row1 = vec4(vp[0][1], vp[1][1], vp[2][1], vp[3][1]);
+    vec4 row3 = vec4(vp[0][3], vp[1][3], vp[2][3], vp[3][3]);
+    ScreenEllipse el;
+    el.ppu = max(frame.pixels_per_unit, 1e-30);
+    vec2 scale = el.ppu / vec2(length(row0.xyz), length(row1.xyz));  // pixels per NDC unit
+    mat3 Rt = transpose(R);
+    // Rows of K = P₃ R Λ, and e = P (c, 1).
+    vec3 k0 = scale.x * radii * (Rt * row0.xyz);
+    vec3 k1 = scale.y * radii * (Rt * row1.xyz);
+    vec3 k2 = radii * (Rt * row3.xyz);
+    vec4 ch = vec4(center, 1.0);
+    vec3 e = vec3(scale.x * dot(row0, ch), scale.y * dot(row1, ch), dot(row3, ch));
+    vec2 p0 = e.xy / e.z;
+    vec3 q0 = k0 - p0.x * k2, q1 = k1 - p0.y * k2;
+    float lambda = (e.z - length(k2)) * (e.z + length(k2));
+    vec2 m = -vec2(dot(q0, k2), dot(q1, k2)) / lambda;
+    el.sigma = vec3(dot(q0, q0), dot(q0, q1), dot(q1, q1)) / lambda
+             + vec3(m.x * m.x, m.x * m.y, m.y * m.y);
+    float det = el.sigma.x * el.sigma.z - el.sigma.y * el.sigma.y;
+    el.conic = vec3(el.sigma.z, -el.sigma.y, el.sigma.x) / det;
+    el.centre = p0 + m;
+    // The ray's point on the plane through the centre normal to the view, per pixel: the
+    // camera's right and up over pixels per unit, at the centre's view depth (perspective).
+    el.right = normalize(row0.xyz);
+    el.up = normalize(row1.xyz);
+    el.z0 = ORTHOGRAPHIC == 1u ? -dot(frame.eye_near.xyz - center, frame.forward.xyz) : e.z;
+    float at = ORTHOGRAPHIC == 1u ? 1.0 : e.z;
+    el.pixel_dx = Rt * el.right * (at / el.ppu);
+    el.pixel_dy = Rt * el.up * (at / el.ppu);
+    vec3 eye_local = Rt * (frame.eye_near.xyz - center);
+    vec3 forward_local = Rt * frame.forward.xyz;
+    float c_f = -dot(eye_local, forward_local);
+    el.whole = !(lambda > 0.0 && det > 0.0)
+            || c_f - length(radii * forward_local) <= frame.eye_near.w * 1.001
+            || box_cut_by_near_plane(eye_local, radii * BOX_MARGIN, forward_local);
+    return el;
+}
+
+// The outputs above for a vertex at clip position `clip`.
+void set_coverage_outputs(ScreenEllipse el, vec4 clip) {
+    float ppu = el.ppu;
+    mat4 vp = frame.view_proj;
+    vec2 scale = ppu / vec2(length(vec3(vp[0][0], vp[1][0], vp[2][0])),
+                            length(vec3(vp[0][1], vp[1][1], vp[2][1])));
+    v_rel = clip.xy / clip.w * scale - el.centre;
+    v_conic = el.conic;
+    v_pixel_dx = el.pixel_dx;
+    v_pixel_dy = el.pixel_dy;
+    v_whole = el.whole ? 1u : 0u;
+}
