@@ -6,7 +6,9 @@ mod common;
 
 use common::{assert_clean, context};
 use glam::{DQuat, DVec3, Vec3};
-use glyphmarch::accuracy::antialiasing::{reference_image, silhouette_error, REFERENCE_SIDE};
+use glyphmarch::accuracy::antialiasing::{
+    reference_image, silhouette_error, ReferencePixel, REFERENCE_SIDE,
+};
 use glyphmarch::accuracy::MeanP99;
 use glyphmarch::render::Culling;
 use glyphmarch::scene::effects::Effects;
@@ -121,6 +123,25 @@ fn silhouettes_match_the_supersampled_reference() {
     assert_clean(&ctx);
 }
 
+/// Per pixel of a `size` image, whether it lies away from the silhouettes: none of the
+/// reference's 5×5 pixels around it is a silhouette pixel.
+fn away_from_silhouettes(reference: &[ReferencePixel], size: (u32, u32)) -> Vec<bool> {
+    let (w, h) = (size.0 as i64, size.1 as i64);
+    (0..h)
+        .flat_map(|j| (0..w).map(move |i| (i, j)))
+        .map(|(i, j)| {
+            !(-2..=2).any(|dj| {
+                (-2..=2).any(|di| {
+                    let (x, y) = (i + di, j + dj);
+                    (0..w).contains(&x)
+                        && (0..h).contains(&y)
+                        && reference[(y * w + x) as usize].silhouette
+                })
+            })
+        })
+        .collect()
+}
+
 /// Only silhouette pixels change: wherever the reference's 3×3 neighbourhood shows one glyph
 /// (or the background) everywhere, the colour is the one drawn without antialiasing, and the
 /// depth is the same at every pixel.
@@ -138,25 +159,16 @@ fn only_silhouette_pixels_change() {
             .unwrap();
         let with = r.render(method, &camera).unwrap();
         assert_eq!(with.depth, without.depth, "{name}: depth");
-        let (w, h) = (size.0 as i64, size.1 as i64);
         let (mut interior, mut changed_interior, mut changed) = (0, 0, 0);
-        for j in 0..h {
-            for i in 0..w {
-                let k = (j * w + i) as usize;
-                let same = with.rgba[4 * k..4 * k + 3] == without.rgba[4 * k..4 * k + 3];
-                changed += !same as usize;
-                let near_edge = (-2..=2).any(|dj| {
-                    (-2..=2).any(|di| {
-                        let (x, y) = (i + di, j + dj);
-                        (0..w).contains(&x)
-                            && (0..h).contains(&y)
-                            && reference[(y * w + x) as usize].silhouette
-                    })
-                });
-                if !near_edge {
-                    interior += 1;
-                    changed_interior += !same as usize;
-                }
+        for (k, away) in away_from_silhouettes(&reference, size)
+            .into_iter()
+            .enumerate()
+        {
+            let same = with.rgba[4 * k..4 * k + 3] == without.rgba[4 * k..4 * k + 3];
+            changed += !same as usize;
+            if away {
+                interior += 1;
+                changed_interior += !same as usize;
             }
         }
         eprintln!("{name}: {changed} px changed, {changed_interior} of {interior} interior");
@@ -209,28 +221,20 @@ fn coverage_blends_each_edge_by_its_exact_coverage() {
                         err.mean, plain.mean, err.p99, plain.p99
                     ));
                 }
-                let (w, h) = (size.0 as i64, size.1 as i64);
                 let mut interior = 0;
-                for j in 0..h {
-                    for i in 0..w {
-                        let near_edge = (-2..=2).any(|dj| {
-                            (-2..=2).any(|di| {
-                                let (x, y) = (i + di, j + dj);
-                                (0..w).contains(&x)
-                                    && (0..h).contains(&y)
-                                    && reference[(y * w + x) as usize].silhouette
-                            })
-                        });
-                        let k = (j * w + i) as usize;
-                        assert!(with.depth[k].is_finite(), "{label}: depth at {i},{j}");
-                        if near_edge {
-                            continue;
-                        }
-                        interior += 1;
-                        let same = with.rgba[4 * k..4 * k + 3] == without.rgba[4 * k..4 * k + 3];
-                        if !same || with.depth[k] != without.depth[k] {
-                            failures.push(format!("{label}: interior pixel {i},{j} changed"));
-                        }
+                for (k, away) in away_from_silhouettes(&reference, size)
+                    .into_iter()
+                    .enumerate()
+                {
+                    let (i, j) = (k % size.0 as usize, k / size.0 as usize);
+                    assert!(with.depth[k].is_finite(), "{label}: depth at {i},{j}");
+                    if !away {
+                        continue;
+                    }
+                    interior += 1;
+                    let same = with.rgba[4 * k..4 * k + 3] == without.rgba[4 * k..4 * k + 3];
+                    if !same || with.depth[k] != without.depth[k] {
+                        failures.push(format!("{label}: interior pixel {i},{j} changed"));
                     }
                 }
                 assert!(interior > 1000, "{label}: {interior} interior px");

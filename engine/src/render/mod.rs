@@ -786,18 +786,21 @@ impl Renderer {
             .occlusion
             .as_ref()
             .filter(|_| self.occlusion_culls(method));
-        let mut pass = if let (Some(occ), Some(glyphs)) = (occlusion, &self.ellipsoids) {
-            self.record_occlusion_culled(&mut enc, method, &frame, glyphs, occ, antialias)
+        // The glyph ranges drawn (the visible bricks; none under occlusion culling's lists).
+        let (mut pass, drawn) = if let (Some(occ), Some(glyphs)) = (occlusion, &self.ellipsoids) {
+            let pass =
+                self.record_occlusion_culled(&mut enc, method, &frame, glyphs, occ, antialias);
+            (pass, Vec::new())
         } else {
             let mut pass = self.begin_frame_pass(&mut enc, &frame, antialias);
-            self.record_ellipsoids(&mut pass, method, camera, &frame, splat);
-            pass
+            let drawn = self.record_ellipsoids(&mut pass, method, camera, &frame, splat);
+            (pass, drawn)
         };
         if let (true, Some(depth)) = (effects.aa_coverage(), &self.edge_depth) {
             drop(pass);
             depth.record_copy(&mut enc, &self.target);
             pass = self.target.resume(&mut enc);
-            self.record_coverage_edges(&mut pass, method, camera, &frame, depth);
+            self.record_coverage_edges(&mut pass, method, &frame, depth, &drawn);
         }
         self.record_cones(&mut pass, method, &frame, antialias);
         if let Some(aa) = antialias {
@@ -820,15 +823,15 @@ impl Renderer {
     }
 
     /// Antialiasing by coverage (`aa=coverage`): after every ellipsoid is drawn and the depth
-    /// copied (`depth`), their edge pass (render::edge_blend) over the same glyphs, the
-    /// visible bricks (never under occlusion culling: `prepare` refuses it).
+    /// copied (`depth`), their edge pass (render::edge_blend) over the same glyph `ranges` the
+    /// glyph pass drew (never under occlusion culling: `prepare` refuses it).
     fn record_coverage_edges(
         &self,
         pass: &mut RenderPass<'_, '_>,
         method: Method,
-        camera: &Camera,
         frame: &FrameConstants,
         depth: &EdgeDepth,
+        ranges: &[(u32, u32)],
     ) {
         let effects = self.effects_for(method);
         let Some(glyphs) = self.ellipsoids.as_ref().filter(|_| effects.aa_coverage()) else {
@@ -843,15 +846,7 @@ impl Renderer {
         };
         let maps = self.effect_maps().filter(|_| effects.maps());
         let push = EffectFrameConstants::new(frame, maps, Some(depth.address()), self.size().0);
-        let (w, h) = self.size();
-        let ranges = match self.culling {
-            Culling::None => vec![(0, glyphs.count)],
-            _ => {
-                let frustum = Frustum::new(camera, w as f64 / h as f64, self.near_plane(camera));
-                visible_ranges(&self.bricks, &frustum)
-            }
-        };
-        p.draw(pass, &push, glyphs, &ranges);
+        p.draw(pass, &push, glyphs, ranges);
     }
 
     /// The cones' draw in a frame of `method`, shown or not (a viewer toggles them), with the
@@ -922,6 +917,7 @@ impl Renderer {
     }
 
     /// The ellipsoids' draws inside the target's rendering, culled by bricks or not at all.
+    /// Returns the ranges (first, count) of the visible bricks, empty without ellipsoids.
     fn record_ellipsoids(
         &self,
         pass: &mut RenderPass<'_, '_>,
@@ -929,8 +925,9 @@ impl Renderer {
         camera: &Camera,
         frame: &FrameConstants,
         splat: Option<&SplatPass>,
-    ) {
+    ) -> Vec<(u32, u32)> {
         let frame = *frame;
+        let mut drawn = Vec::new();
         if let Some(glyphs) = &self.ellipsoids {
             let (w, h) = self.size();
             let frustum = Frustum::new(camera, w as f64 / h as f64, self.near_plane(camera));
@@ -969,7 +966,9 @@ impl Renderer {
             } else if let Some(p) = splat {
                 p.record_draw(pass, &frame, glyphs, self.effect_maps());
             }
+            drawn = ranges;
         }
+        drawn
     }
 
     /// A raster method's ellipsoids with two-phase occlusion culling (see `occlusion`): the
