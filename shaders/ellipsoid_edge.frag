@@ -1,7 +1,7 @@
 #version 450
 // The edge pass of antialiasing by coverage (`--effects aa=coverage`; engine:
-// render::edge_blend). Drawn after every glyph, in screen-space quads one pixel larger than
-// each ellipsoid's silhouette (ellipsoid_quad.vert with AA_EDGE), blended over what is there
+// render::edge_blend). Drawn after every glyph, in each ellipsoid's outline's own rectangle
+// grown by 0.75 pixel (ellipsoid_quad.vert with AA_EDGE), blended over what is there
 // and depth-tested without writing depth. A pixel the glyph covers only partly (the glyph
 // pass left it: common/coverage.glsl) gets the glyph's colour at the covered part's centroid
 // — the ray through that point intersected exactly, shaded as the glyph pass shades, with its

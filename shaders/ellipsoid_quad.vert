@@ -67,8 +67,12 @@ layout(location = 6) flat out mat3 v_to_world;
 
 #ifdef AA_EDGE
 // The edge pass also draws the pixels just outside the silhouette that it covers partly: its
-// rectangle is a pixel larger all round.
+// screen-aligned rectangle (for glyphs larger than the screen, below) is a pixel larger all
+// round.
 const float EDGE_PAD_PX = 1.1;
+// The edge pass draws every pixel whose square the outline crosses: its centre lies within
+// √2/2 pixel of the outline, so within the outline's rectangle grown by that (and a little).
+const float OUTLINE_PAD_PX = 0.75;
 #else
 const float EDGE_PAD_PX = 0.1;
 #endif
@@ -173,6 +177,19 @@ void main() {
     rect = clamp(rect, -1.0, 1.0);
     vec2 ndc = vec2((gl_VertexIndex & 1) == 0 ? rect.x : rect.z,
                     (gl_VertexIndex & 2) == 0 ? rect.y : rect.w);
+#ifdef AA_COVERAGE
+    ScreenEllipse outline = screen_ellipse(in_center, R, radii);
+#endif
+#ifdef AA_EDGE
+    // The edge pass draws in the outline's own rectangle, along its principal axes (a thin
+    // glyph at 45° costs its area, not its bounding square's), grown to the pixels whose
+    // squares the outline crosses. (Not the glyph pass: its sdf rays, interpolated over
+    // another quad, would march to colours a unit apart from the image without antialiasing.)
+    OutlineRect outline_box = outline_rect(outline, OUTLINE_PAD_PX);
+    if (!outline.whole && outline_box.fits) {
+        ndc = outline_corner(outline, outline_box, gl_VertexIndex);
+    }
+#endif
 
     // The quad lies in the plane at the glyph centre's view depth (at its far end when the near
     // plane cuts the glyph, always in front of the eye); its corner is where the corner's ray
@@ -217,7 +234,6 @@ void main() {
     gl_Position = visible ? frame.view_proj * vec4(origin + depth * ray, 1.0)
                           : vec4(2.0, 2.0, 0.5, 1.0);
 #ifdef AA_COVERAGE
-    ScreenEllipse outline = screen_ellipse(in_center, R, radii);
     set_coverage_outputs(outline, gl_Position);
 #ifdef AA_EDGE
     if (outline.whole) gl_Position = vec4(2.0, 2.0, 0.5, 1.0);  // the glyph pass draws it all

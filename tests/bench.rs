@@ -50,7 +50,7 @@ fn short_bench_writes_four_consistent_files() {
     for key in ["cpu", "os", "kernel"] {
         assert!(summary["machine"][key].is_string(), "machine.{key}");
     }
-    assert_eq!(summary["build"]["profile"], "debug");
+    assert_eq!(summary["build"]["profile"], binary::PROFILE);
     assert_eq!(summary["build"]["commit"].as_str().map(str::len), Some(40));
     let date = summary["date"].as_str().unwrap();
     assert!(
@@ -497,7 +497,7 @@ fn piped_runs_report_progress_and_provenance() {
         row["vendor_id"].is_u64() && row["machine"]["kernel"].is_string(),
         "{row}"
     );
-    assert_eq!(row["build"]["profile"], "debug");
+    assert_eq!(row["build"]["profile"], binary::PROFILE);
     assert!(
         row["date"].as_str().is_some_and(|d| d.ends_with('Z')),
         "{row}"

@@ -554,52 +554,9 @@ fn dark_speckles(with: &RenderedImage, without: &RenderedImage, background: [f32
 /// maps: 4.73 for the fan, whose needles are a few pixels wide).
 #[test]
 fn extreme_cones_stay_free_of_nan_and_dark_speckles() {
-    use glyphmarch::scene::Cone;
     let ctx = context();
     let size = (64, 64);
-    let color = Vec3::new(0.9, 0.7, 0.4);
-    let cone = |center: DVec3, axis: DVec3, theta: f64, s: f64| Cone {
-        center,
-        axes: common::frame_along(axis),
-        half_angle_deg: theta,
-        half_size: s,
-        color,
-    };
-    let fan = |scale: f64| -> Vec<Cone> {
-        [0.05, 3.0, 30.0, 89.9]
-            .iter()
-            .enumerate()
-            .map(|(k, &theta)| {
-                let c = DVec3::new(k as f64 * 1.5 - 2.25, 0.2 * k as f64 - 0.3, 0.0) * scale;
-                let axis = DVec3::new(0.3 + 0.2 * k as f64, 1.0, 0.4 - 0.3 * k as f64);
-                cone(c, axis, theta, 0.5 * scale)
-            })
-            .collect()
-    };
-    let cam = |eye: DVec3, target: DVec3| Camera::new(eye, target, DVec3::Y, 40.0).unwrap();
-    let cases: Vec<(&str, Vec<Cone>, Camera)> = vec![
-        ("fan", fan(1.0), cam(DVec3::new(0.5, 1.0, 5.5), DVec3::ZERO)),
-        (
-            "tiny",
-            fan(1e-6),
-            cam(DVec3::new(0.5, 1.0, 5.5) * 1e-6, DVec3::ZERO),
-        ),
-        (
-            "huge",
-            fan(1e6),
-            cam(DVec3::new(0.5, 1.0, 5.5) * 1e6, DVec3::ZERO),
-        ),
-        (
-            "along the axis",
-            vec![cone(DVec3::ZERO, DVec3::Z, 25.0, 1.0)],
-            cam(DVec3::new(0.0, 0.0, 5.0), DVec3::ZERO),
-        ),
-        (
-            "eye inside",
-            vec![cone(DVec3::ZERO, DVec3::Z, 60.0, 3.0)],
-            cam(DVec3::new(0.0, 0.1, 2.0), DVec3::new(0.3, 0.0, -1.0)),
-        ),
-    ];
+    let cases = common::extreme_cone_cases(1.5, 5.5);
     let effects = Effects::parse("ao,shadows").unwrap();
     let mut failures = Vec::new();
     for (name, cones, camera) in cases {

@@ -67,7 +67,7 @@ float square_moment(float t, float a, float b) {
         float k = t + h;
         return k * k * (k / 3.0 - 0.5 * h) / (a * b);
     }
-    if (t <= e) return (t * t - e * e) / (2.0 * a) + (b > 0.0 ? b * (b / 3.0 - 0.5 * h) / a : 0.0);
+    if (t <= e) return (t * t - e * e) / (2.0 * a) + b * (b / 3.0 - 0.5 * h) / a;
     float k = h - t;
     return -k * k * (0.5 * h - k / 3.0) / (a * b);
 }

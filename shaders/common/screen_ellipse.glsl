@@ -26,6 +26,7 @@ struct ScreenEllipse {
     vec3 pixel_dy;   // glyph frame
     vec3 right, up;  // the camera's right and up (scene frame): screen x and y
     float ppu;       // pixels per scene unit at unit view depth (orthographic: at any)
+    vec2 scale;      // pixels per NDC unit along x and y (half the screen's size)
     float z0;        // the centre's view depth
     bool whole;      // drawn whole by the glyph pass (see screen_ellipse)
 };
@@ -41,7 +42,8 @@ ScreenEllipse screen_ellipse(vec3 center, mat3 R, vec3 radii) {
     vec4 row3 = vec4(vp[0][3], vp[1][3], vp[2][3], vp[3][3]);
     ScreenEllipse el;
     el.ppu = max(frame.pixels_per_unit, 1e-30);
-    vec2 scale = el.ppu / vec2(length(row0.xyz), length(row1.xyz));  // pixels per NDC unit
+    el.scale = el.ppu / vec2(length(row0.xyz), length(row1.xyz));
+    vec2 scale = el.scale;
     mat3 Rt = transpose(R);
     // Rows of K = P₃ R Λ, and e = P (c, 1).
     vec3 k0 = scale.x * radii * (Rt * row0.xyz);
@@ -75,13 +77,42 @@ ScreenEllipse screen_ellipse(vec3 center, mat3 R, vec3 radii) {
     return el;
 }
 
+// The outline's own rectangle: along its principal axes (u and the perpendicular), each
+// half-axis grown by `pad` pixels (shrunk where negative, to nothing at most), in screen pixels.
+// `fits`: it is at most twice the screen's size; a larger one keeps the screen-aligned
+// rectangle instead (clamped to the screen), so that no vertex lies so far off screen that
+// the interpolated v_rel loses a pixel's precision.
+struct OutlineRect {
+    vec2 u;       // the outline's first principal axis (the second is its perpendicular)
+    vec2 extent;  // half sizes along the two axes, pixels
+    bool fits;
+};
+
+OutlineRect outline_rect(ScreenEllipse el, float pad) {
+    float angle = 0.5 * atan(2.0 * el.sigma.y, el.sigma.x - el.sigma.z);
+    OutlineRect r;
+    r.u = vec2(cos(angle), sin(angle));
+    vec2 v = vec2(-r.u.y, r.u.x);
+    float half_u = sqrt(max(el.sigma.x * r.u.x * r.u.x + 2.0 * el.sigma.y * r.u.x * r.u.y
+                            + el.sigma.z * r.u.y * r.u.y, 0.0));
+    float half_v = sqrt(max(el.sigma.x * v.x * v.x + 2.0 * el.sigma.y * v.x * v.y
+                            + el.sigma.z * v.y * v.y, 0.0));
+    r.extent = max(vec2(half_u, half_v) + pad, 0.0);
+    r.fits = max(r.extent.x, r.extent.y) <= 2.0 * max(el.scale.x, el.scale.y);
+    return r;
+}
+
+// Corner `vertex` of the rectangle (bit 0: along u, bit 1: along its perpendicular), NDC.
+vec2 outline_corner(ScreenEllipse el, OutlineRect r, int vertex) {
+    vec2 v = vec2(-r.u.y, r.u.x);
+    vec2 corner = el.centre + ((vertex & 1) == 0 ? -r.extent.x : r.extent.x) * r.u
+                            + ((vertex & 2) == 0 ? -r.extent.y : r.extent.y) * v;
+    return corner / el.scale;
+}
+
 // The outputs above for a vertex at clip position `clip`.
 void set_coverage_outputs(ScreenEllipse el, vec4 clip) {
-    float ppu = el.ppu;
-    mat4 vp = frame.view_proj;
-    vec2 scale = ppu / vec2(length(vec3(vp[0][0], vp[1][0], vp[2][0])),
-                            length(vec3(vp[0][1], vp[1][1], vp[2][1])));
-    v_rel = clip.xy / clip.w * scale - el.centre;
+    v_rel = clip.xy / clip.w * el.scale - el.centre;
     v_conic = el.conic;
     v_pixel_dx = el.pixel_dx;
     v_pixel_dy = el.pixel_dy;

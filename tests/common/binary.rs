@@ -8,6 +8,14 @@ use std::process::{Command, Output};
 /// The path of the `glyphmarch` binary under test.
 pub const BIN: &str = env!("CARGO_BIN_EXE_glyphmarch");
 
+/// The profile the binary was built in, as its outputs record it: the tests' own (`cargo test`
+/// builds both in debug, `cargo test --release` both in release).
+pub const PROFILE: &str = if cfg!(debug_assertions) {
+    "debug"
+} else {
+    "release"
+};
+
 /// The `glyphmarch` binary under test, as a command to add arguments to.
 pub fn bin() -> Command {
     Command::new(BIN)

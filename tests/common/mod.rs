@@ -364,6 +364,61 @@ pub fn read_png(path: &Path) -> Png {
     }
 }
 
+/// The extreme cones every effect is tested on: a fan of half-angles 0.05°, 3°, 30° and 89.9°
+/// (`spacing` apart, seen from `distance`), the same fan at 1e-6 and 1e6, a cone seen along its
+/// axis, and the eye inside a wide cone. (name, cones, camera), the cones in one colour.
+pub fn extreme_cone_cases(
+    spacing: f64,
+    distance: f64,
+) -> Vec<(
+    &'static str,
+    Vec<glyphmarch::scene::Cone>,
+    glyphmarch::Camera,
+)> {
+    use glyphmarch::scene::Cone;
+    let color = glam::Vec3::new(0.9, 0.7, 0.4);
+    let cone = |center: DVec3, axis: DVec3, theta: f64, s: f64| {
+        let cone = Cone {
+            center,
+            axes: frame_along(axis),
+            half_angle_deg: theta,
+            half_size: s,
+            color,
+        };
+        cone.validate("test cone").unwrap();
+        cone
+    };
+    let fan = |scale: f64| -> Vec<Cone> {
+        [0.05, 3.0, 30.0, 89.9]
+            .iter()
+            .enumerate()
+            .map(|(k, &theta)| {
+                let c = DVec3::new((k as f64 - 1.5) * spacing, 0.2 * k as f64 - 0.3, 0.0) * scale;
+                let axis = DVec3::new(0.3 + 0.2 * k as f64, 1.0, 0.4 - 0.3 * k as f64);
+                cone(c, axis, theta, 0.5 * scale)
+            })
+            .collect()
+    };
+    let cam =
+        |eye: DVec3, target: DVec3| glyphmarch::Camera::new(eye, target, DVec3::Y, 40.0).unwrap();
+    let eye = DVec3::new(0.5, 1.0, distance);
+    vec![
+        ("fan", fan(1.0), cam(eye, DVec3::ZERO)),
+        ("tiny", fan(1e-6), cam(eye * 1e-6, DVec3::ZERO)),
+        ("huge", fan(1e6), cam(eye * 1e6, DVec3::ZERO)),
+        (
+            "along the axis",
+            vec![cone(DVec3::ZERO, DVec3::Z, 25.0, 1.0)],
+            cam(DVec3::new(0.0, 0.0, 5.0), DVec3::ZERO),
+        ),
+        (
+            "eye inside",
+            vec![cone(DVec3::ZERO, DVec3::Z, 60.0, 3.0)],
+            cam(DVec3::new(0.0, 0.1, 2.0), DVec3::new(0.3, 0.0, -1.0)),
+        ),
+    ]
+}
+
 /// The extremes every effect is tested on: needles (500:1), disks (10⁴:1), glyphs of 1e-9 and
 /// 1e8, a glyph 10⁶ times larger beside tiny ones, the eye inside a glyph. (name, glyphs,
 /// camera), the glyphs in one colour.

@@ -4,8 +4,9 @@
 //! Each ellipsoid's vertex shader finds its exact outline on screen, an ellipse
 //! (shaders/common/screen_ellipse.glsl). The glyph pass then draws only the pixels the glyph
 //! covers wholly; the others, partly covered, show what lies behind them. After every glyph is
-//! drawn the depth is copied here, and an edge pass draws each glyph again in a quad a pixel
-//! larger than its outline: each partly covered pixel gets the glyph shaded once, exactly, at
+//! drawn the depth is copied here, and an edge pass draws each glyph again in its outline's own
+//! rectangle (along the ellipse's axes) grown by the √2/2 pixel that reaches every pixel the
+//! outline crosses: each partly covered pixel gets the glyph shaded once, exactly, at
 //! the covered part's centroid, blended over what is drawn by the pixel's exact coverage
 //! (shaders/common/coverage.glsl, shaders/ellipsoid_edge.frag). So an edge blends over the
 //! background and over other glyphs alike, without sorting and without a second layer.
