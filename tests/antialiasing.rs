@@ -245,6 +245,84 @@ fn coverage_blends_each_edge_by_its_exact_coverage() {
     assert_clean(&ctx);
 }
 
+/// Antialiasing by coverage's edge pass reaches every pixel a glyph covers partly, whatever
+/// the outline's orientation on screen (it draws in the outline's own rectangle, grown by
+/// 0.75 px): thin glyphs at 0°, 20°, 45° and 70° on screen and a round one, each alone over
+/// the background, both projections, sdf and analytic. Every pixel the 64-ray reference shows
+/// partly covered and at least 8/255 off the background — most of them background without
+/// antialiasing, their centres outside the glyph — is drawn by it.
+#[test]
+fn coverage_reaches_every_partly_covered_pixel() {
+    let ctx = context();
+    let size = (96, 96);
+    let color = Vec3::new(0.9, 0.8, 0.5);
+    let mut glyphs: Vec<Ellipsoid> = [0.0f64, 20.0, 45.0, 70.0]
+        .iter()
+        .enumerate()
+        .map(|(k, &deg)| {
+            let rot = DQuat::from_rotation_z(deg.to_radians()) * DQuat::from_rotation_x(0.3);
+            let c = DVec3::new(-1.5 + k as f64, 0.6 * (k % 2) as f64 - 0.3, 0.0);
+            common::rotated_ellipsoid(c, rot, DVec3::new(0.45, 0.05, 0.05), color)
+        })
+        .collect();
+    glyphs.push(common::rotated_ellipsoid(
+        DVec3::new(0.0, -1.2, 0.0),
+        DQuat::IDENTITY,
+        DVec3::splat(0.3),
+        color,
+    ));
+    let camera = Camera::new(DVec3::new(0.0, 0.0, 6.0), DVec3::ZERO, DVec3::Y, 40.0).unwrap();
+    let mut scene = scene_of(glyphs, camera);
+    let mut failures = Vec::new();
+    for projection in [Projection::Perspective, Projection::Orthographic] {
+        scene.set_projection(projection);
+        let camera = scene.camera_or_default();
+        let mut r = Renderer::new(&ctx, &scene, size).unwrap();
+        let reference = reference_image(
+            &scene,
+            &r.drawn_camera(&camera),
+            size,
+            r.near_plane(&camera),
+            REFERENCE_SIDE,
+        );
+        let background = scene.background.map(|b| b as f64);
+        let off_background =
+            |c: [f64; 3]| (0..3).any(|k| (c[k] - background[k]).abs() * 255.0 >= 8.0);
+        for method in ["analytic", "sdf"] {
+            let method: Method = method.parse().unwrap();
+            r.set_effects(&scene, Effects::NONE).unwrap();
+            let without = r.render(method, &camera).unwrap();
+            r.set_effects(&scene, Effects::parse("aa=coverage").unwrap())
+                .unwrap();
+            let with = r.render(method, &camera).unwrap();
+            let bg = &without.rgba[..3]; // the corner pixel: no glyph reaches it
+            let (mut partial, mut missed_without) = (0, 0);
+            for (k, px) in reference.iter().enumerate() {
+                if !(px.silhouette && off_background(px.color)) {
+                    continue;
+                }
+                partial += 1;
+                missed_without += (&without.rgba[4 * k..4 * k + 3] == bg) as usize;
+                if &with.rgba[4 * k..4 * k + 3] == bg {
+                    let (i, j) = (k % size.0 as usize, k / size.0 as usize);
+                    failures.push(format!("{projection:?} {method}: pixel {i},{j} not drawn"));
+                }
+            }
+            eprintln!(
+                "{projection:?} {method}: {partial} partly covered px, {missed_without} of them \
+                 background without antialiasing"
+            );
+            assert!(partial > 150, "{projection:?} {method}: {partial} px");
+            assert!(
+                missed_without > 50,
+                "{projection:?} {method}: {missed_without} px"
+            );
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert_clean(&ctx);
+}
+
 /// Antialiasing by coverage is refused, with an error naming it, where it has no edge pass:
 /// the splat method, and a scene with cones (which `aa` antialiases).
 #[test]
