@@ -27,6 +27,23 @@ fn scene_of(glyphs: Vec<Ellipsoid>, camera: Camera) -> Scene {
     scene
 }
 
+/// The 64-ray reference of what `r` draws of `scene` from `camera` (its drawn camera, its near
+/// plane) at `size`.
+fn drawn_reference(
+    r: &Renderer,
+    scene: &Scene,
+    camera: &Camera,
+    size: (u32, u32),
+) -> Vec<ReferencePixel> {
+    reference_image(
+        scene,
+        &r.drawn_camera(camera),
+        size,
+        r.near_plane(camera),
+        REFERENCE_SIDE,
+    )
+}
+
 /// Two overlapping ellipsoids (one edge over the background, one over the other glyph, and
 /// where they cut each other) and a block of touching, variously oriented ones.
 fn scenes() -> Vec<(&'static str, Scene)> {
@@ -84,13 +101,7 @@ fn silhouettes_match_the_supersampled_reference() {
             scene.set_projection(projection);
             let camera = scene.camera_or_default();
             let mut r = Renderer::new(&ctx, &scene, size).unwrap();
-            let reference = reference_image(
-                &scene,
-                &r.drawn_camera(&camera),
-                size,
-                r.near_plane(&camera),
-                REFERENCE_SIDE,
-            );
+            let reference = drawn_reference(&r, &scene, &camera, size);
             for method in ["analytic", "sdf", "analytic:proxy=box", "splat"] {
                 let method: Method = method.parse().unwrap();
                 r.set_effects(&scene, Effects::NONE).unwrap();
@@ -194,13 +205,7 @@ fn coverage_blends_each_edge_by_its_exact_coverage() {
             scene.set_projection(projection);
             let camera = scene.camera_or_default();
             let mut r = Renderer::new(&ctx, &scene, size).unwrap();
-            let reference = reference_image(
-                &scene,
-                &r.drawn_camera(&camera),
-                size,
-                r.near_plane(&camera),
-                REFERENCE_SIDE,
-            );
+            let reference = drawn_reference(&r, &scene, &camera, size);
             for method in ["analytic", "sdf", "analytic:proxy=box", "sdf:proxy=box"] {
                 let method: Method = method.parse().unwrap();
                 r.set_effects(&scene, Effects::NONE).unwrap();
@@ -278,13 +283,7 @@ fn coverage_reaches_every_partly_covered_pixel() {
         scene.set_projection(projection);
         let camera = scene.camera_or_default();
         let mut r = Renderer::new(&ctx, &scene, size).unwrap();
-        let reference = reference_image(
-            &scene,
-            &r.drawn_camera(&camera),
-            size,
-            r.near_plane(&camera),
-            REFERENCE_SIDE,
-        );
+        let reference = drawn_reference(&r, &scene, &camera, size);
         let background = scene.background.map(|b| b as f64);
         let off_background =
             |c: [f64; 3]| (0..3).any(|k| (c[k] - background[k]).abs() * 255.0 >= 8.0);
@@ -610,13 +609,7 @@ fn cones_are_antialiased_with_the_ellipsoids() {
             scene.set_projection(projection);
             let camera = scene.camera_or_default();
             let mut r = Renderer::new(&ctx, &scene, size).unwrap();
-            let reference = reference_image(
-                &scene,
-                &r.drawn_camera(&camera),
-                size,
-                r.near_plane(&camera),
-                REFERENCE_SIDE,
-            );
+            let reference = drawn_reference(&r, &scene, &camera, size);
             let methods = match scene.listed.is_empty() {
                 true => vec!["analytic"],
                 false => vec!["analytic", "sdf", "splat"],
