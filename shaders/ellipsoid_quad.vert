@@ -65,13 +65,14 @@ layout(location = 12) flat out vec4 v_light_local;  // the light, glyph frame (w
 layout(location = 6) flat out mat3 v_to_world;
 #endif
 
-#ifdef AA_EDGE
-// The edge pass also draws the pixels just outside the silhouette that it covers partly: its
-// screen-aligned rectangle (for glyphs larger than the screen, below) is a pixel larger all
-// round.
+#if defined(AA_EDGE) || defined(AA_ONE_PASS)
+// Antialiasing by coverage's edge pass (AA_EDGE), or the glyph pass that blends its own edge
+// pixels (AA_ONE_PASS), also draws the pixels just outside the silhouette that it covers
+// partly: its screen-aligned rectangle (for glyphs larger than the screen, below) is a pixel
+// larger all round.
 const float EDGE_PAD_PX = 1.1;
-// The edge pass draws every pixel whose square the outline crosses: its centre lies within
-// √2/2 pixel of the outline, so within the outline's rectangle grown by that (and a little).
+// It draws every pixel whose square the outline crosses: its centre lies within √2/2 pixel
+// of the outline, so within the outline's rectangle grown by that (and a little).
 const float OUTLINE_PAD_PX = 0.75;
 #else
 const float EDGE_PAD_PX = 0.1;
@@ -180,11 +181,12 @@ void main() {
 #ifdef AA_COVERAGE
     ScreenEllipse outline = screen_ellipse(in_center, R, radii);
 #endif
-#ifdef AA_EDGE
-    // The edge pass draws in the outline's own rectangle, along its principal axes (a thin
-    // glyph at 45° costs its area, not its bounding square's), grown to the pixels whose
-    // squares the outline crosses. (Not the glyph pass: its sdf rays, interpolated over
-    // another quad, would march to colours a unit apart from the image without antialiasing.)
+#if defined(AA_EDGE) || defined(AA_ONE_PASS)
+    // Antialiasing by coverage draws in the outline's own rectangle, along its principal axes
+    // (a thin glyph at 45° costs its area, not its bounding square's), grown to the pixels
+    // whose squares the outline crosses. The quad stays in the same plane, so the glyph
+    // pass's inside pixels keep their colours (the ray's entry into the box is found per
+    // fragment).
     OutlineRect outline_box = outline_rect(outline, OUTLINE_PAD_PX);
     if (!outline.whole && outline_box.fits) {
         ndc = outline_corner(outline, outline_box, gl_VertexIndex);

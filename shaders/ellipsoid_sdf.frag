@@ -41,11 +41,27 @@ float sdf_unit(vec3 p, vec3 inv_r) {
 
 void main() {
 #ifdef AA_COVERAGE
-    // Antialiasing by coverage: only the pixels the glyph covers wholly are drawn here; its
-    // edge pixels are the edge pass's (common/coverage.glsl).
+    // Antialiasing by coverage (common/coverage.glsl). In boxes only the pixels the glyph
+    // covers wholly are drawn here, its edge pixels by the edge pass; quads draw both.
+#ifdef AA_ONE_PASS
+    // In quads: edge pixels (partly covered) are shaded at their covered part's centroid, at
+    // alpha = coverage: the ray through it (the pixel's, shifted on the quad's plane, the
+    // centre's) meets the glyph where its closest approach says (in closed form, not
+    // marched). Inside pixels are marched as without antialiasing.
+    PixelSilhouette sil = pixel_silhouette();
+    vec2 cover = pixel_coverage(sil);
+    bool edge = v_whole == 0u && !pixel_inside(sil, 0.0);
+    if (edge && !(cover.x > 0.0)) discard;
+    vec2 offset = edge ? cover.y * sil.normal : vec2(0.0);
+    BoxRay ray = box_ray_through(offset.x * v_pixel_dx + offset.y * v_pixel_dy, edge);
+#else
     if (v_whole == 0u && !pixel_inside(pixel_silhouette(), 0.0)) discard;
 #endif
+#endif
+#ifndef AA_ONE_PASS
+    const bool edge = false;
     BoxRay ray = box_ray();
+#endif
     vec3 dir = ray.dir;
     vec3 inv_r = 1.0 / v_radii;
     float k = length(dir * inv_r);
@@ -62,7 +78,7 @@ void main() {
     vec3 closest = o + s_closest * d;
     float t_end;
     if (EARLY_MISS == 1u && v_inside == 0u) {
-        if (dot(closest, closest) > (1.0 + HIT_EPS) * (1.0 + HIT_EPS)) discard;
+        if (dot(closest, closest) > (1.0 + HIT_EPS) * (1.0 + HIT_EPS) && !edge) discard;
         t_end = ray.t_start + s_closest + 2.0 * HIT_EPS * inv_k;
     } else {
         t_end = box_exit(ray);
@@ -94,7 +110,7 @@ void main() {
     for (uint i = 0u; i < max_steps; ++i) {
         float f = length(q) - 1.0;
         steps = i + 1u;
-        if (abs(f) < hit_eps) {
+        if (abs(f) < hit_eps || edge) {
             hit = true;
             break;
         }
@@ -119,7 +135,7 @@ void main() {
     // Sphere tracing stops up to HIT_EPS short of the surface, which at grazing angles is a long
     // way along the ray. One Newton step on f along the ray removes most of that: |q(t)| is
     // convex in t, so from outside the step cannot pass the surface.
-    if (REFINE == 1u) {
+    if (REFINE == 1u && !edge) {
         float q_len = length(q);
         float slope = dot(q, d) / q_len;   // d f / d t
         float f = q_len - 1.0;
@@ -129,6 +145,12 @@ void main() {
             q += dt * d;
         }
     }
+    vec3 view_dir = -dir;
+#ifdef AA_ONE_PASS
+    // The centroid ray's entry, or where it passes just outside its closest approach.
+    vec3 q_edge = closest - sqrt(max(1.0 - dot(closest, closest), 0.0)) * inv_k * d;
+    q = edge ? q_edge / max(length(q_edge), 1.0) : q;
+#endif
     vec3 p = q * v_radii;
 
     vec3 n;
@@ -142,17 +164,22 @@ void main() {
             sdf_unit(p + vec3(0, 0, h), inv_r) - sdf_unit(p - vec3(0, 0, h), inv_r));
     }
     // Lighting needs only angles, which the glyph frame's rotation preserves.
-    vec3 color = shade(v_color, normalize(n), -dir);
+    vec3 color = shade(v_color, normalize(n), view_dir);
 #ifdef EFFECT_MAPS
     color = apply_effects(color, v_glyph, q, normalize(n));
 #endif
+#ifdef AA_ONE_PASS
+    out_color = vec4(color, edge ? clamp(cover.x, 0.0, 1.0) : 1.0);
+    float depth = edge ? local_point_depth(p) : ray_depth(ray, t);
+#else
     out_color = vec4(color, 1.0);
     float depth = ray_depth(ray, t);
+#endif
     gl_FragDepth = depth;
 #ifdef EFFECT_AA
     aa_record(depth);
 #endif
 #ifdef DEBUG_OUTPUTS
-    out_debug = debug_output(normalize(v_to_world * n), float(steps), max(max(v_radii.x, v_radii.y), v_radii.z));
+    out_debug = edge ? vec4(0.0) : debug_output(normalize(v_to_world * n), float(steps), max(max(v_radii.x, v_radii.y), v_radii.z));
 #endif
 }

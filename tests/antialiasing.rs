@@ -10,7 +10,7 @@ use glyphmarch::accuracy::antialiasing::{
     reference_image, silhouette_error, ReferencePixel, REFERENCE_SIDE,
 };
 use glyphmarch::accuracy::MeanP99;
-use glyphmarch::render::Culling;
+use glyphmarch::render::{Attachments, Culling};
 use glyphmarch::scene::effects::Effects;
 use glyphmarch::scene::Cone;
 use glyphmarch::scene::Projection;
@@ -194,7 +194,8 @@ fn only_silhouette_pixels_change() {
 /// ones, both projections, sdf and analytic in quads and boxes, the silhouette error is at most
 /// half of the error without (measured: 3.2–5.2× less), its 99th percentile no worse, and
 /// every pixel away from the silhouettes (none of the reference's 5×5 around it one) keeps
-/// its colour and depth. Its edge pixels show the depth behind them (it blends, writes none).
+/// its colour, and its depth to a few ulps (measured: at most 4e-7 relative). In quads the
+/// glyph pass blends its own edge pixels; in boxes an edge pass does.
 #[test]
 fn coverage_blends_each_edge_by_its_exact_coverage() {
     let ctx = context();
@@ -237,9 +238,15 @@ fn coverage_blends_each_edge_by_its_exact_coverage() {
                         continue;
                     }
                     interior += 1;
+                    // The colour exactly; the depth to a few ulps (in quads the glyph pass
+                    // finds the same point from another point on the same ray).
                     let same = with.rgba[4 * k..4 * k + 3] == without.rgba[4 * k..4 * k + 3];
-                    if !same || with.depth[k] != without.depth[k] {
-                        failures.push(format!("{label}: interior pixel {i},{j} changed"));
+                    let dz = (with.depth[k] - without.depth[k]).abs()
+                        / without.depth[k].abs().max(f32::MIN_POSITIVE);
+                    if !same || dz.is_nan() || dz > 1e-6 {
+                        failures.push(format!(
+                            "{label}: interior pixel {i},{j} changed (depth by {dz:e})"
+                        ));
                     }
                 }
                 assert!(interior > 1000, "{label}: {interior} interior px");
@@ -250,10 +257,11 @@ fn coverage_blends_each_edge_by_its_exact_coverage() {
     assert_clean(&ctx);
 }
 
-/// Antialiasing by coverage's edge pass reaches every pixel a glyph covers partly, whatever
-/// the outline's orientation on screen (it draws in the outline's own rectangle, grown by
-/// 0.75 px): thin glyphs at 0°, 20°, 45° and 70° on screen and a round one, each alone over
-/// the background, both projections, sdf and analytic. Every pixel the 64-ray reference shows
+/// Antialiasing by coverage reaches every pixel a glyph covers partly, whatever the outline's
+/// orientation on screen (the quads' glyph pass and the boxes' edge pass draw in the
+/// outline's own rectangle, grown by 0.75 px): thin glyphs at 0°, 20°, 45° and 70° on screen
+/// and a round one, each alone over the background, both projections, sdf and analytic in
+/// quads and in boxes. Every pixel the 64-ray reference shows
 /// partly covered and at least 8/255 off the background — most of them background without
 /// antialiasing, their centres outside the glyph — is drawn by it.
 #[test]
@@ -287,7 +295,7 @@ fn coverage_reaches_every_partly_covered_pixel() {
         let background = scene.background.map(|b| b as f64);
         let off_background =
             |c: [f64; 3]| (0..3).any(|k| (c[k] - background[k]).abs() * 255.0 >= 8.0);
-        for method in ["analytic", "sdf"] {
+        for method in ["analytic", "sdf", "analytic:proxy=box", "sdf:proxy=box"] {
             let method: Method = method.parse().unwrap();
             r.set_effects(&scene, Effects::NONE).unwrap();
             let without = r.render(method, &camera).unwrap();
@@ -319,6 +327,69 @@ fn coverage_reaches_every_partly_covered_pixel() {
         }
     }
     assert!(failures.is_empty(), "{failures:#?}");
+    assert_clean(&ctx);
+}
+
+/// In screen-space quads antialiasing by coverage is one pass: the glyph pass blends its own
+/// edge pixels, and no edge pipeline is built (box proxies build one). With the debug
+/// attachment (accuracy's) only the colour is blended: every pixel away from the silhouettes
+/// keeps the normal (to 1e-5 in its encoding), steps (to one) and size it has without.
+#[test]
+fn coverage_in_quads_is_one_pass() {
+    let ctx = context();
+    let size = (80, 80);
+    for (name, scene) in scenes() {
+        let camera = scene.camera_or_default();
+        let mut r =
+            Renderer::with_attachments(&ctx, &scene, size, Attachments::ColorAndDebug).unwrap();
+        let reference = drawn_reference(&r, &scene, &camera, size);
+        for method in ["analytic", "sdf"] {
+            let method: Method = method.parse().unwrap();
+            r.set_effects(&scene, Effects::NONE).unwrap();
+            let without = r.render(method, &camera).unwrap();
+            r.set_effects(&scene, Effects::parse("aa=coverage").unwrap())
+                .unwrap();
+            let with = r.render(method, &camera).unwrap();
+            let (plain, _) = silhouette_error(&without, &reference);
+            let (err, _) = silhouette_error(&with, &reference);
+            assert!(
+                err.mean * 2.0 < plain.mean,
+                "{name} {method}: {err:?} vs {plain:?}"
+            );
+            let (d0, d1) = (without.debug.unwrap(), with.debug.unwrap());
+            let mut interior = 0;
+            for (k, away) in away_from_silhouettes(&reference, size)
+                .into_iter()
+                .enumerate()
+            {
+                if away && d0[k][3] > 0.0 {
+                    interior += 1;
+                    // The normal's encoding to rounding and the sdf's steps to one (each
+                    // pixel's ray is interpolated over another quad in the same plane), the
+                    // size exactly.
+                    let (a, b) = (d1[k], d0[k]);
+                    let close = (a[0] - b[0]).abs() < 1e-5 && (a[1] - b[1]).abs() < 1e-5;
+                    assert!(
+                        close && (a[2] - b[2]).abs() <= 1.0 && a[3] == b[3],
+                        "{name} {method}: debug at pixel {k}: {a:?} vs {b:?}"
+                    );
+                }
+            }
+            assert!(interior > 300, "{name} {method}: {interior} interior px");
+        }
+        let pipelines = r.built_pipelines();
+        assert!(
+            !pipelines.iter().any(|p| p.contains("coverage edges")),
+            "{name}: {pipelines:?}"
+        );
+        r.render("analytic:proxy=box".parse().unwrap(), &camera)
+            .unwrap();
+        let pipelines = r.built_pipelines();
+        assert!(
+            pipelines.iter().any(|p| p.contains("coverage edges")),
+            "{name}: {pipelines:?}"
+        );
+    }
     assert_clean(&ctx);
 }
 

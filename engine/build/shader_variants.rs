@@ -112,6 +112,9 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
             add(&["ellipsoid_quad.vert", "ellipsoid_edge.frag"], edge);
             glyph.push(("QUAD_PROXY", "1"));
             add(&["ellipsoid_quad.vert"], glyph.clone());
+            add(&files, glyph.clone());
+            glyph.push(("AA_ONE_PASS", "1"));
+            add(&["ellipsoid_quad.vert"], glyph.clone());
             add(&files, glyph);
         }
         // The compute splat (render/splat.rs): its march, the resolve pass, and the raster half

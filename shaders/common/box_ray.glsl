@@ -35,12 +35,12 @@ struct BoxRay {
 // The fragment's ray through v_local: from the eye (perspective) or along the view direction
 // from the eye's plane (orthographic, where cos_view is 1 and distances are view depths).
 // Returns the distance from the origin to v_local.
-float fragment_ray(inout BoxRay r) {
-    vec3 to_frag = v_local - v_eye_local;
+float fragment_ray_through(inout BoxRay r, vec3 local) {
+    vec3 to_frag = local - v_eye_local;
     if (ORTHOGRAPHIC == 1u) {
         r.dir = v_forward_local;
         float t_frag = dot(to_frag, r.dir);
-        r.origin = v_local - t_frag * r.dir;
+        r.origin = local - t_frag * r.dir;
         r.cos_view = 1.0;
         return t_frag;
     }
@@ -51,20 +51,27 @@ float fragment_ray(inout BoxRay r) {
     return t_frag;
 }
 
+float fragment_ray(inout BoxRay r) {
+    return fragment_ray_through(r, v_local);
+}
+
 #ifdef QUAD_PROXY
 // With the screen-space quad (ellipsoid_quad.vert) the fragment is a point on the quad's plane,
 // near the glyph, not on the box: the ray's entry into and exit from the box are found here
 // (slab test about that point, so precise however far the eye is), and a ray that misses the
 // box is discarded before any glyph work. The start is moved up to the near plane where the
 // near plane cuts the box (v_inside then says so).
-BoxRay box_ray() {
+// The ray through v_local + `shift` (on the quad's plane); `keep`: one that misses the box is
+// returned, not discarded (antialiasing by coverage's edge pixels: common/coverage.glsl).
+BoxRay box_ray_through(vec3 shift, bool keep) {
     BoxRay r;
-    float t_frag = fragment_ray(r);
+    vec3 local = v_local + shift;
+    float t_frag = fragment_ray_through(r, local);
     vec3 half_size = v_radii * BOX_MARGIN;
     vec3 inv = 1.0 / mix(r.dir, vec3(1e-30), equal(r.dir, vec3(0.0)));
     // Where the near plane cuts the glyph the eye is near it: measure from the eye, as the
     // mirrored box does; otherwise from the quad's plane point, near the glyph.
-    vec3 from = v_inside == 1u ? r.origin : v_local;
+    vec3 from = v_inside == 1u ? r.origin : local;
     float t_from = v_inside == 1u ? 0.0 : t_frag;
     vec3 ta = (-half_size - from) * inv;
     vec3 tb = (half_size - from) * inv;
@@ -73,11 +80,15 @@ BoxRay box_ray() {
     float s_exit = min(min(tmax.x, tmax.y), tmax.z);
     float s_near = frame.eye_near.w / max(r.cos_view, 1e-6) - t_from;
     s_enter = max(s_enter, s_near);
-    if (s_enter > s_exit) discard;
+    if (s_enter > s_exit && !keep) discard;
     r.t_start = t_from + s_enter;
     r.start = from + s_enter * r.dir;
     r.t_exit = t_from + s_exit;
     return r;
+}
+
+BoxRay box_ray() {
+    return box_ray_through(vec3(0.0), false);
 }
 
 // Distance from the eye to where the ray leaves the box.
@@ -118,10 +129,15 @@ float box_exit(BoxRay r) {
 }
 #endif  // QUAD_PROXY
 
+// Reversed-Z depth of a point at distance t along a ray at cos_view to the view direction.
+float ray_depth_of(float t, float cos_view) {
+    if (ORTHOGRAPHIC == 1u) return ortho_depth(t);
+    return frame.eye_near.w / (t * cos_view);
+}
+
 // Reversed-Z depth of a point at distance t along the ray.
 float ray_depth(BoxRay r, float t) {
-    if (ORTHOGRAPHIC == 1u) return ortho_depth(t);
-    return frame.eye_near.w / (t * r.cos_view);
+    return ray_depth_of(t, r.cos_view);
 }
 
 #ifdef EFFECT_MAPS

@@ -1,10 +1,12 @@
 // Antialiasing by coverage (`--effects aa=coverage`; engine: render::edge_blend, README
-// "Antialiasing"), fragment stage. Each pixel of an ellipsoid's footprint is either *inside* (the pixel square
-// lies wholly within the exact silhouette: the glyph pass draws it, opaque, as without
-// antialiasing) or an *edge* pixel (partly covered: the glyph pass leaves it, so it shows
-// what lies behind, and the edge pass blends the glyph over that by its coverage, shaded once
-// at the covered part's centroid). Both passes classify with the same function of the same
-// per-glyph outline, so every pixel is drawn by one of them.
+// "Antialiasing"), fragment stage. Each pixel of an ellipsoid's footprint is either *inside*
+// (the pixel square lies wholly within the exact silhouette: drawn opaque, as without
+// antialiasing) or an *edge* pixel (partly covered: the glyph shaded once at the covered
+// part's centroid, blended over what lies behind by its coverage). In screen-space quads the
+// glyph pass draws both (AA_ONE_PASS: its quad reaches the pixels just outside the outline);
+// in boxes, whose faces do not, the glyph pass draws the inside pixels and an edge pass the
+// others, both classifying with the same function of the same per-glyph outline, so every
+// pixel is drawn by one of them.
 //
 // The silhouette near a pixel: the vertex shader gives the glyph's exact outline on screen
 // as an ellipse (common/screen_ellipse.glsl: Σ⁻¹ and the pixel's position from its centre,
@@ -44,43 +46,28 @@ PixelSilhouette pixel_silhouette() {
     return p;
 }
 
-// Fraction of the unit pixel square whose projection u on a unit normal with absolute
-// components (a, b), a ≥ b, is at most t: the trapezoidal distribution of u.
-float square_cdf(float t, float a, float b) {
-    float h = 0.5 * (a + b), e = 0.5 * (a - b);
-    if (t <= -h) return 0.0;
-    if (t >= h) return 1.0;
-    if (t < -e) {
-        float k = t + h;
-        return k * k / (2.0 * a * b);
-    }
-    if (t <= e) return 0.5 + t / a;
-    float k = h - t;
-    return 1.0 - k * k / (2.0 * a * b);
-}
-
-// ∫ u dF(u) over u ≤ t for the same distribution (its first moment below t).
-float square_moment(float t, float a, float b) {
-    float h = 0.5 * (a + b), e = 0.5 * (a - b);
-    if (t <= -h || t >= h) return 0.0;
-    if (t < -e) {
-        float k = t + h;
-        return k * k * (k / 3.0 - 0.5 * h) / (a * b);
-    }
-    if (t <= e) return (t * t - e * e) / (2.0 * a) + b * (b / 3.0 - 0.5 * h) / a;
-    float k = h - t;
-    return -k * k * (0.5 * h - k / 3.0) / (a * b);
-}
-
 // The pixel's coverage by the glyph (the slab u ∈ [−dist − width, −dist] along the normal)
 // in x, and in y the centroid of the covered part along the normal, pixels from the centre.
+// The square's projection u onto a unit normal with absolute components (a, b), a ≥ b, has a
+// trapezoidal distribution; without branches (a CPU rasterizer runs every branch of a shader
+// for every pixel, taken or not): u = a X + b Y with X, Y uniform on [−½, ½] has the
+// density Σ ± max(u + k, 0) / (a b) over k = h, e, −e, −h (signs +, −, −, +), so its CDF and
+// first moment below t are sums of the same four clamped polynomials, x²/2 and x²(x/3 − k/2)
+// with x = max(t + k, 0). b is kept above 1e-3 (a normal along a pixel axis: the square's
+// density is then a box blurred by a thousandth of a pixel).
 vec2 pixel_coverage(PixelSilhouette s) {
     float a = max(abs(s.normal.x), abs(s.normal.y));
-    float b = min(abs(s.normal.x), abs(s.normal.y));
-    float hi = -s.dist, lo = -s.dist - s.width;
-    float covered = square_cdf(hi, a, b) - square_cdf(lo, a, b);
-    float moment = square_moment(hi, a, b) - square_moment(lo, a, b);
-    return vec2(covered, covered > 0.0 ? moment / covered : 0.0);
+    float b = max(min(abs(s.normal.x), abs(s.normal.y)), 1e-3);
+    float h = 0.5 * (a + b), e = 0.5 * (a - b);
+    vec4 k = vec4(h, e, -e, -h);
+    const vec4 signs = vec4(1.0, -1.0, -1.0, 1.0);
+    float hi = clamp(-s.dist, -h, h), lo = clamp(-s.dist - s.width, -h, h);
+    vec4 x_hi = max(vec4(hi) + k, 0.0), x_lo = max(vec4(lo) + k, 0.0);
+    vec4 q_hi = x_hi * x_hi, q_lo = x_lo * x_lo;
+    float area = 0.5 * dot(signs, q_hi - q_lo);  // the covered fraction times a b
+    float moment = dot(signs, q_hi * (x_hi * (1.0 / 3.0) - 0.5 * k)
+                              - q_lo * (x_lo * (1.0 / 3.0) - 0.5 * k));
+    return vec2(area / (a * b), moment / max(area, 1e-9));
 }
 
 // Whether the glyph covers the whole pixel square: the pixel is drawn by the glyph pass.
@@ -90,3 +77,44 @@ bool pixel_inside(PixelSilhouette s, float slack) {
     float h = 0.5 * (abs(s.normal.x) + abs(s.normal.y));
     return s.dist <= -h - slack && s.dist + s.width >= h + slack;
 }
+
+// The depth of the glyph-frame point p (reversed-Z; from its view depth).
+float local_point_depth(vec3 p) {
+    float view_depth = dot(p - v_eye_local, v_forward_local);
+    return ORTHOGRAPHIC == 1u ? ortho_depth(view_depth)
+                              : frame.eye_near.w / max(view_depth, 1e-30);
+}
+
+#ifdef AA_EDGE
+// The edge pass's shading of an edge pixel (ellipsoid_edge.frag; the one-pass glyph shaders do
+// the same inline, sharing their intersection): its colour (xyz) and depth (w), the glyph
+// shaded once at the covered part's centroid — the ray through that point (its point on the
+// plane through the centre normal to the view moved by v_pixel_dx, v_pixel_dy per pixel;
+// perspective turns the direction with it) intersected exactly (the slab is the outline to
+// first order: a ray that passes just outside takes its point of closest approach, on the
+// silhouette), shaded as the glyph pass shades, with its effects.
+vec4 edge_shade(PixelSilhouette s, vec2 cover) {
+    BoxRay ray;
+    fragment_ray(ray);
+    vec3 f = v_forward_local;
+    vec3 dir = ray.dir / max(ray.cos_view, 1e-6);  // unit forward component
+    vec2 offset = cover.y * s.normal;
+    vec3 shift = offset.x * v_pixel_dx + offset.y * v_pixel_dy;
+    vec3 point = v_local - dot(v_local, f) * dir + shift;
+    if (ORTHOGRAPHIC == 0u) dir -= shift / dot(v_eye_local, f);
+    vec3 inv_r = 1.0 / v_radii;
+    vec3 o = point * inv_r, d = dir * inv_r;
+    float a = dot(d, d);
+    float s_closest = -dot(o, d) / a;
+    vec3 foot = o + s_closest * d;
+    float h2 = max(1.0 - dot(foot, foot), 0.0);
+    vec3 u = o + (s_closest - sqrt(h2 / a)) * d;  // unit-sphere frame
+    u /= max(length(u), 1.0);
+    vec3 n = normalize(u * inv_r);
+    vec3 color = shade(v_color, n, -normalize(dir));
+#ifdef EFFECT_MAPS
+    color = apply_effects(color, v_glyph, u, n);
+#endif
+    return vec4(color, local_point_depth(u * v_radii));
+}
+#endif

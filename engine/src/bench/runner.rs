@@ -833,8 +833,12 @@ fn summarize_cell(cell: &Cell, size: (u32, u32), map_resolution: u32) -> CellRes
             .map(|&n| n as usize * 12 + (2 * n as usize - 4) * 3 * 4)
             .sum(),
     } + match cell.effects.aa {
-        // Antialiasing by coverage's copy of the depth drawn.
-        Some(Effects::AA_COVERAGE) => 4 * pixels,
+        // Antialiasing by coverage: in boxes its edge pass's copy of the depth drawn; quads
+        // blend their edges in the glyph pass and need nothing.
+        Some(Effects::AA_COVERAGE) => match cell.method.proxy() {
+            Some(Proxy::Box) => 4 * pixels,
+            _ => 0,
+        },
         // Antialiasing's visibility words.
         Some(_) => 8 * pixels,
         None => 0,

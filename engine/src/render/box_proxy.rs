@@ -181,6 +181,14 @@ impl ProxyPass {
         if shader == ProxyShader::Edge {
             defines.push(("AA_EDGE", "1"));
         }
+        // Antialiasing by coverage in quads: the glyph pass blends its own edge pixels
+        // (render::edge_blend); boxes leave them to the edge pass.
+        let one_pass = effects.aa_coverage()
+            && proxy == Proxy::Quad
+            && matches!(shader, ProxyShader::Sdf(_) | ProxyShader::Analytic);
+        if one_pass {
+            defines.push(("AA_ONE_PASS", "1"));
+        }
         let listed_origins = listed_origins && effects.any();
         if listed_origins {
             defines.push(("LISTED_ORIGINS", "1"));
@@ -221,6 +229,7 @@ impl ProxyPass {
                 specialization: &spec,
                 orthographic: projection == Projection::Orthographic,
                 overlay: shader == ProxyShader::Edge,
+                blended: one_pass,
             },
         )?;
         let box_indices = box_indices();

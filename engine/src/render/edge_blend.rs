@@ -2,19 +2,28 @@
 //! less exact alternative to recasting the silhouette pixels (`aa`, render::antialias).
 //!
 //! Each ellipsoid's vertex shader finds its exact outline on screen, an ellipse
-//! (shaders/common/screen_ellipse.glsl). The glyph pass then draws only the pixels the glyph
-//! covers wholly; the others, partly covered, show what lies behind them. After every glyph is
-//! drawn the depth is copied here, and an edge pass draws each glyph again in its outline's own
-//! rectangle (along the ellipse's axes) grown by the √2/2 pixel that reaches every pixel the
-//! outline crosses: each partly covered pixel gets the glyph shaded once, exactly, at
-//! the covered part's centroid, blended over what is drawn by the pixel's exact coverage
-//! (shaders/common/coverage.glsl, shaders/ellipsoid_edge.frag). So an edge blends over the
-//! background and over other glyphs alike, without sorting and without a second layer.
+//! (shaders/common/screen_ellipse.glsl). Every pixel of the glyph's footprint is then either
+//! inside (its square wholly covered: drawn opaque, as without antialiasing) or an edge pixel
+//! (partly covered: the glyph shaded once, exactly, at the covered part's centroid and blended
+//! over what lies behind by the pixel's exact coverage; shaders/common/coverage.glsl).
 //!
-//! The edge pass's quads lie at each glyph's nearest depth and are tested early against the
-//! depth drawn (fragments wholly behind what is drawn are never shaded: most of a dense
-//! field's); each surviving fragment then compares its own exact depth, at the centroid
-//! point, with the copy (it writes no depth, so that what it blends over stays testable).
+//! In screen-space quads (the default proxy) that is one pass: the glyph pass draws in each
+//! outline's own rectangle (along the ellipse's axes) grown by the √2/2 pixel that reaches
+//! every pixel the outline crosses, with blending, and writes the edge pixels' depth too. Its
+//! fragment shaders run one intersection for both kinds of pixel, without branches (a CPU
+//! rasterizer runs every branch of a shader for every pixel). Nothing here is built for it.
+//! What an edge blends over is what was drawn before it: exact over the background and over
+//! glyphs drawn earlier; a glyph drawn later behind an edge pixel fails the depth test there,
+//! so that pixel keeps the background's share (measured on the FURY ROI: mean error 1.24 →
+//! 1.29/255 against the two-pass form; README).
+//!
+//! In box proxies, whose faces do not reach the pixels just outside the silhouette, the glyph
+//! pass draws only the inside pixels; after every glyph is drawn the depth is copied here
+//! ([`EdgeDepth`]) and an edge pass draws each glyph again in its outline's rectangle. Its quads
+//! lie at each glyph's nearest depth and are tested early against the depth drawn; each
+//! surviving fragment then compares its own exact depth, at the centroid point, with the copy
+//! (it writes no depth, so that what it blends over stays testable). So an edge blends over
+//! the background and over other glyphs alike, in any order.
 //!
 //! Nothing of it exists without `aa=coverage`: no copy, no edge pipeline, no test in the glyph
 //! shaders. Not antialiased by it: cones (refused: `aa` antialiases them), the crossing where

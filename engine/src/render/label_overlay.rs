@@ -56,6 +56,7 @@ impl LabelPass {
                 specialization: &[],
                 orthographic: false,
                 overlay: false,
+                blended: false,
             },
         )?;
         Ok(LabelPass { pipeline })

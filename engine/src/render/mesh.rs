@@ -114,6 +114,7 @@ impl MeshPass {
                 specialization: &[],
                 orthographic: projection == Projection::Orthographic,
                 overlay: false,
+                blended: false,
             },
         )?;
         let vertices = upload_device_local(

@@ -75,6 +75,13 @@ fn proxy_shader(method: Method) -> Option<(ProxyShader, Proxy)> {
     Some((shader, method.proxy()?))
 }
 
+/// Whether antialiasing by coverage draws `method`'s edge pixels in a pass of their own: in
+/// box proxies, whose faces do not reach the pixels just outside the silhouette (a quad's
+/// glyph pass blends its own: render::edge_blend).
+fn coverage_edge_pass(method: Method, effects: Effects) -> bool {
+    effects.aa_coverage() && proxy_shader(method).is_some_and(|(_, proxy)| proxy == Proxy::Box)
+}
+
 /// Renders one scene with any method, into one offscreen target.
 pub struct Renderer {
     ctx: Arc<Context>,
@@ -590,7 +597,10 @@ impl Renderer {
             )?);
         }
         let effects = self.frame_effects(method);
-        if effects.aa_coverage() && self.ellipsoids.is_some() && self.edge_depth.is_none() {
+        if coverage_edge_pass(method, effects)
+            && self.ellipsoids.is_some()
+            && self.edge_depth.is_none()
+        {
             self.edge_depth = Some(EdgeDepth::new(&self.ctx, self.size())?);
         }
         if effects.aa_recast() {
@@ -628,7 +638,7 @@ impl Renderer {
         if let Some((shader, proxy)) = proxy_shader(method) {
             let variant = effects.shader_variant();
             let mut passes = vec![(shader, proxy)];
-            if effects.aa_coverage() {
+            if coverage_edge_pass(method, effects) {
                 passes.push((ProxyShader::Edge, Proxy::Quad));
             }
             for (shader, proxy) in passes {
@@ -796,7 +806,8 @@ impl Renderer {
             let drawn = self.record_ellipsoids(&mut pass, method, camera, &frame, splat);
             (pass, drawn)
         };
-        if let (true, Some(depth)) = (effects.aa_coverage(), &self.edge_depth) {
+        let edge_pass = coverage_edge_pass(method, effects);
+        if let (true, Some(depth)) = (edge_pass, &self.edge_depth) {
             drop(pass);
             depth.record_copy(&mut enc, &self.target);
             pass = self.target.resume(&mut enc);

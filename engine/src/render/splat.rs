@@ -233,6 +233,7 @@ impl SplatPass {
                 specialization: &[],
                 orthographic,
                 overlay: false,
+                blended: false,
             },
         )?;
         defines.push(("SPLAT_PARAMS", "1"));
@@ -269,6 +270,7 @@ impl SplatPass {
                 specialization: &spec,
                 orthographic,
                 overlay: false,
+                blended: false,
             },
         )?;
         let quad_indices = upload_device_local(

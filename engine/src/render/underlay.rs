@@ -71,6 +71,7 @@ impl UnderlayPass {
                 specialization: &[],
                 orthographic: false,
                 overlay: false,
+                blended: false,
             },
         )?;
         let layers = images

@@ -89,6 +89,10 @@ pub struct DeviceInfo {
     /// glyph's set-up to the lanes that test its pixels with them.
     #[serde(skip)]
     pub subgroup_shuffle: bool,
+    /// `independentBlend` (optional): a pipeline may blend its colour attachment and write the
+    /// others as they are (antialiasing by coverage in one pass with the debug attachment).
+    #[serde(skip)]
+    pub independent_blend: bool,
 }
 
 fn api_path_before_1_2() -> String {
@@ -425,6 +429,7 @@ impl Context {
         let stats = features2.pipeline_statistics_query == vk::TRUE;
         let first_instance = features2.draw_indirect_first_instance == vk::TRUE;
         let fragment_atomics = features2.fragment_stores_and_atomics == vk::TRUE;
+        let independent_blend = features2.independent_blend == vk::TRUE;
         let visibility = features2.shader_int64 == vk::TRUE
             && features2.shader_float64 == vk::TRUE
             && f12.buffer_device_address == vk::TRUE
@@ -465,7 +470,8 @@ impl Context {
             .shader_int64(visibility)
             .shader_float64(visibility)
             .draw_indirect_first_instance(first_instance)
-            .fragment_stores_and_atomics(visibility && fragment_atomics);
+            .fragment_stores_and_atomics(visibility && fragment_atomics)
+            .independent_blend(independent_blend);
         let mut e12 = vk::PhysicalDeviceVulkan12Features::default()
             .host_query_reset(true)
             .buffer_device_address(visibility)
@@ -510,6 +516,7 @@ impl Context {
         chosen.info.compute_visibility = visibility && chosen.info.subgroup_shuffle;
         chosen.info.occlusion_culling = visibility && first_instance;
         chosen.info.antialiasing = visibility && fragment_atomics;
+        chosen.info.independent_blend = independent_blend;
         Ok((chosen, device, family))
     }
 
@@ -791,6 +798,7 @@ fn describe(
                 && subgroup
                     .supported_operations
                     .contains(vk::SubgroupFeatureFlags::SHUFFLE),
+            independent_blend: false,
         },
         rank,
         queue_family: chosen.map(|(i, _)| *i),

@@ -7,7 +7,7 @@ use ash::vk;
 use super::descriptor::StorageImageSet;
 use super::shader::ShaderModule;
 use super::Context;
-use crate::error::{Result, VkResultExt};
+use crate::error::{Error, Result, VkResultExt};
 
 /// A specialisation constant value (both stages see the same ids).
 #[derive(Debug, Clone, Copy)]
@@ -86,6 +86,9 @@ pub struct GraphicsPipelineDesc<'a> {
     /// pixel: `discard` costs a CPU rasterizer the whole shader), the alpha itself kept, and
     /// depth tested but not written (what is drawn later still shows behind it).
     pub overlay: bool,
+    /// The colour attachment (location 0) blended by its output's alpha as an overlay's is,
+    /// depth written; any other attachment written as it is (needs `independentBlend`).
+    pub blended: bool,
 }
 
 /// A pipeline and its layout (one push-constant range), destroyed together.
@@ -125,6 +128,12 @@ impl Pipeline {
 
     /// A graphics pipeline for dynamic rendering, as `desc` says.
     pub fn graphics(ctx: &Arc<Context>, desc: &GraphicsPipelineDesc<'_>) -> Result<Self> {
+        if desc.blended && desc.color_formats.len() > 1 && !ctx.info.independent_blend {
+            return Err(Error::MissingFeature(format!(
+                "independentBlend, for pipeline {} (device {})",
+                desc.name, ctx.info.name
+            )));
+        }
         let vs = ShaderModule::new(ctx, desc.vertex_shader, desc.defines)?;
         let fs = ShaderModule::new(ctx, desc.fragment_shader, desc.defines)?;
 
@@ -172,11 +181,13 @@ impl Pipeline {
             .depth_write_enable(!desc.overlay)
             .depth_compare_op(desc.depth_compare);
         // An overlay blends every attachment alike (independentBlend is not required): its
-        // shader writes alpha 0 wherever an attachment is to be kept.
+        // shader writes alpha 0 wherever an attachment is to be kept. A blended pipeline
+        // blends the colour only.
         let blend_attachments: Vec<vk::PipelineColorBlendAttachmentState> = desc
             .color_formats
             .iter()
-            .map(|_| match desc.overlay {
+            .enumerate()
+            .map(|(i, _)| match desc.overlay || (desc.blended && i == 0) {
                 false => vk::PipelineColorBlendAttachmentState::default()
                     .color_write_mask(vk::ColorComponentFlags::RGBA),
                 true => vk::PipelineColorBlendAttachmentState::default()
