@@ -99,8 +99,9 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
             add(&files, quad);
         }
         // Antialiasing by coverage (render/edge_blend.rs) with each subset of the map effects:
-        // the glyph pass (sdf and analytic, in boxes and quads) drawing the inside pixels, and
-        // the edge pass in quads around them (not under occlusion culling: refused).
+        // in boxes the glyph pass (sdf and analytic) drawing the inside pixels and the edge
+        // pass in quads around them; in quads the glyph pass drawing both (AA_ONE_PASS). Not
+        // under occlusion culling: refused.
         for set in 0..4u32 {
             let mut glyph = with(&map_defines(set & 1 != 0, set & 2 != 0));
             glyph.push(("AA_COVERAGE", "1"));
@@ -111,8 +112,6 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
             edge.push(("AA_EDGE", "1"));
             add(&["ellipsoid_quad.vert", "ellipsoid_edge.frag"], edge);
             glyph.push(("QUAD_PROXY", "1"));
-            add(&["ellipsoid_quad.vert"], glyph.clone());
-            add(&files, glyph.clone());
             glyph.push(("AA_ONE_PASS", "1"));
             add(&["ellipsoid_quad.vert"], glyph.clone());
             add(&files, glyph);
