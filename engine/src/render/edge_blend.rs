@@ -14,8 +14,8 @@
 //! rasterizer runs every branch of a shader for every pixel). Nothing here is built for it.
 //! What an edge blends over is what was drawn before it: exact over the background and over
 //! glyphs drawn earlier; a glyph drawn later behind an edge pixel fails the depth test there,
-//! so that pixel keeps the background's share (measured on the FURY ROI: mean error 1.24 →
-//! 1.29/255 against the two-pass form; README).
+//! so that pixel keeps the background's share (mean error against the two-pass form: 1.24 →
+//! 1.29/255 on the FURY ROI, 4.65 → 4.74 on the 10,000 grid; README).
 //!
 //! In box proxies, whose faces do not reach the pixels just outside the silhouette, the glyph
 //! pass draws only the inside pixels; after every glyph is drawn the depth is copied here
