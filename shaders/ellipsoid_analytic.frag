@@ -56,7 +56,7 @@ void one_pass_main() {
 #endif
     out_color = vec4(color, clamp(cover.x, 0.0, 1.0));
     float view_depth = edge ? dot(u * v_radii - v_eye_local, f) : z_start + s;
-    gl_FragDepth = ORTHOGRAPHIC == 1u ? ortho_depth(view_depth) : near / view_depth;
+    gl_FragDepth = view_depth_depth(view_depth);
 #ifdef DEBUG_OUTPUTS
     out_debug = debug_output(normalize(v_to_world * n), 0.0, max(max(v_radii.x, v_radii.y), v_radii.z));
 #endif

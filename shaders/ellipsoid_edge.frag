@@ -22,6 +22,38 @@ layout(early_fragment_tests) in;
 
 layout(location = 0) out vec4 out_color;
 
+// The edge pixel's colour (xyz) and depth (w): the glyph shaded once at the covered part's
+// centroid — the ray through that point (its point on the plane through the centre normal
+// to the view moved by v_pixel_dx, v_pixel_dy per pixel; perspective turns the direction
+// with it) intersected exactly (the slab is the outline to first order: a ray that passes
+// just outside takes its point of closest approach, on the silhouette), shaded as the glyph
+// pass shades, with its effects. (The one-pass glyph shaders do the same inline, sharing
+// their own intersection.)
+vec4 edge_shade(PixelSilhouette s, vec2 cover) {
+    BoxRay ray;
+    fragment_ray(ray);
+    vec3 f = v_forward_local;
+    vec3 dir = ray.dir / max(ray.cos_view, 1e-6);  // unit forward component
+    vec2 offset = cover.y * s.normal;
+    vec3 shift = offset.x * v_pixel_dx + offset.y * v_pixel_dy;
+    vec3 point = v_local - dot(v_local, f) * dir + shift;
+    if (ORTHOGRAPHIC == 0u) dir -= shift / dot(v_eye_local, f);
+    vec3 inv_r = 1.0 / v_radii;
+    vec3 o = point * inv_r, d = dir * inv_r;
+    float a = dot(d, d);
+    float s_closest = -dot(o, d) / a;
+    vec3 foot = o + s_closest * d;
+    float h2 = max(1.0 - dot(foot, foot), 0.0);
+    vec3 u = o + (s_closest - sqrt(h2 / a)) * d;  // unit-sphere frame
+    u /= max(length(u), 1.0);
+    vec3 n = normalize(u * inv_r);
+    vec3 color = shade(v_color, n, -normalize(dir));
+#ifdef EFFECT_MAPS
+    color = apply_effects(color, v_glyph, u, n);
+#endif
+    return vec4(color, local_point_depth(u * v_radii));
+}
+
 void main() {
     PixelSilhouette s = pixel_silhouette();
     vec2 cover = pixel_coverage(s);

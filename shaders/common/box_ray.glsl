@@ -129,15 +129,10 @@ float box_exit(BoxRay r) {
 }
 #endif  // QUAD_PROXY
 
-// Reversed-Z depth of a point at distance t along a ray at cos_view to the view direction.
-float ray_depth_of(float t, float cos_view) {
-    if (ORTHOGRAPHIC == 1u) return ortho_depth(t);
-    return frame.eye_near.w / (t * cos_view);
-}
-
 // Reversed-Z depth of a point at distance t along the ray.
 float ray_depth(BoxRay r, float t) {
-    return ray_depth_of(t, r.cos_view);
+    if (ORTHOGRAPHIC == 1u) return ortho_depth(t);
+    return frame.eye_near.w / (t * r.cos_view);
 }
 
 #ifdef EFFECT_MAPS

@@ -78,43 +78,12 @@ bool pixel_inside(PixelSilhouette s, float slack) {
     return s.dist <= -h - slack && s.dist + s.width >= h + slack;
 }
 
-// The depth of the glyph-frame point p (reversed-Z; from its view depth).
-float local_point_depth(vec3 p) {
-    float view_depth = dot(p - v_eye_local, v_forward_local);
-    return ORTHOGRAPHIC == 1u ? ortho_depth(view_depth)
-                              : frame.eye_near.w / max(view_depth, 1e-30);
+// Reversed-Z depth of view depth z.
+float view_depth_depth(float z) {
+    return ORTHOGRAPHIC == 1u ? ortho_depth(z) : frame.eye_near.w / max(z, 1e-30);
 }
 
-#ifdef AA_EDGE
-// The edge pass's shading of an edge pixel (ellipsoid_edge.frag; the one-pass glyph shaders do
-// the same inline, sharing their intersection): its colour (xyz) and depth (w), the glyph
-// shaded once at the covered part's centroid — the ray through that point (its point on the
-// plane through the centre normal to the view moved by v_pixel_dx, v_pixel_dy per pixel;
-// perspective turns the direction with it) intersected exactly (the slab is the outline to
-// first order: a ray that passes just outside takes its point of closest approach, on the
-// silhouette), shaded as the glyph pass shades, with its effects.
-vec4 edge_shade(PixelSilhouette s, vec2 cover) {
-    BoxRay ray;
-    fragment_ray(ray);
-    vec3 f = v_forward_local;
-    vec3 dir = ray.dir / max(ray.cos_view, 1e-6);  // unit forward component
-    vec2 offset = cover.y * s.normal;
-    vec3 shift = offset.x * v_pixel_dx + offset.y * v_pixel_dy;
-    vec3 point = v_local - dot(v_local, f) * dir + shift;
-    if (ORTHOGRAPHIC == 0u) dir -= shift / dot(v_eye_local, f);
-    vec3 inv_r = 1.0 / v_radii;
-    vec3 o = point * inv_r, d = dir * inv_r;
-    float a = dot(d, d);
-    float s_closest = -dot(o, d) / a;
-    vec3 foot = o + s_closest * d;
-    float h2 = max(1.0 - dot(foot, foot), 0.0);
-    vec3 u = o + (s_closest - sqrt(h2 / a)) * d;  // unit-sphere frame
-    u /= max(length(u), 1.0);
-    vec3 n = normalize(u * inv_r);
-    vec3 color = shade(v_color, n, -normalize(dir));
-#ifdef EFFECT_MAPS
-    color = apply_effects(color, v_glyph, u, n);
-#endif
-    return vec4(color, local_point_depth(u * v_radii));
+// The depth of the glyph-frame point p (reversed-Z; from its view depth).
+float local_point_depth(vec3 p) {
+    return view_depth_depth(dot(p - v_eye_local, v_forward_local));
 }
-#endif

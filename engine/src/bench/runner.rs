@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::stats::{summarize, Summary};
 use crate::error::{Error, Result};
-use crate::render::{Culling, Method, Proxy, Renderer};
+use crate::render::{coverage_edge_pass, Culling, Method, Proxy, Renderer};
 use crate::scene::{
     Camera, Projection, Scene, TensorGrid, ELLIPSOID_INSTANCE_BYTES, MAX_GENERATED_GLYPHS,
 };
@@ -835,9 +835,9 @@ fn summarize_cell(cell: &Cell, size: (u32, u32), map_resolution: u32) -> CellRes
     } + match cell.effects.aa {
         // Antialiasing by coverage: in boxes its edge pass's copy of the depth drawn; quads
         // blend their edges in the glyph pass and need nothing.
-        Some(Effects::AA_COVERAGE) => match cell.method.proxy() {
-            Some(Proxy::Box) => 4 * pixels,
-            _ => 0,
+        Some(Effects::AA_COVERAGE) => match coverage_edge_pass(cell.method, cell.effects) {
+            true => 4 * pixels,
+            false => 0,
         },
         // Antialiasing's visibility words.
         Some(_) => 8 * pixels,

@@ -78,7 +78,7 @@ fn proxy_shader(method: Method) -> Option<(ProxyShader, Proxy)> {
 /// Whether antialiasing by coverage draws `method`'s edge pixels in a pass of their own: in
 /// box proxies, whose faces do not reach the pixels just outside the silhouette (a quad's
 /// glyph pass blends its own: render::edge_blend).
-fn coverage_edge_pass(method: Method, effects: Effects) -> bool {
+pub(crate) fn coverage_edge_pass(method: Method, effects: Effects) -> bool {
     effects.aa_coverage() && proxy_shader(method).is_some_and(|(_, proxy)| proxy == Proxy::Box)
 }
 
