@@ -2,11 +2,11 @@
 // The edge pass of antialiasing by coverage (`--effects aa=coverage`; engine:
 // render::edge_blend) for glyphs drawn in box proxies (in quads the glyph pass blends its own
 // edge pixels: AA_ONE_PASS). Drawn after every glyph, in each ellipsoid's outline's own rectangle
-// grown by 0.75 pixel (ellipsoid_quad.vert with AA_EDGE), blended over what is there
+// grown by ½–√2/2 pixel (ellipsoid_quad.vert with AA_EDGE), blended over what is there
 // and depth-tested without writing depth. A pixel the glyph covers only partly (the glyph
 // pass left it: common/coverage.glsl) gets the glyph's colour at the covered part's centroid
 // — the ray through that point intersected exactly, shaded as the glyph pass shades, with its
-// effects — at alpha = the pixel's exact coverage by the glyph. What lies behind is what the
+// effects — at alpha = the pixel's coverage by the glyph. What lies behind is what the
 // glyph pass drew there (the background, or another glyph's inside), so the edge blends over
 // the background and over other glyphs alike, without sorting. Not exact where two glyphs'
 // edges share a pixel (they blend in draw order), nor where glyphs cut each other (that

@@ -71,9 +71,10 @@ layout(location = 6) flat out mat3 v_to_world;
 // partly: its screen-aligned rectangle (for glyphs larger than the screen, below) is a pixel
 // larger all round.
 const float EDGE_PAD_PX = 1.1;
-// It draws every pixel whose square the outline crosses: its centre lies within √2/2 pixel
-// of the outline, so within the outline's rectangle grown by that (and a little).
-const float OUTLINE_PAD_PX = 0.75;
+// It draws every pixel whose square the outline crosses: the outline's rectangle grown by
+// the pixel square's half-extent along its axes (common/screen_ellipse.glsl) and a little
+// more, for rounding.
+const float OUTLINE_PAD_PX = 0.01;
 #else
 const float EDGE_PAD_PX = 0.1;
 #endif

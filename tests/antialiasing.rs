@@ -192,7 +192,7 @@ fn only_silhouette_pixels_change() {
 
 /// Antialiasing by coverage (`aa=coverage`): on two overlapping glyphs and a block of touching
 /// ones, both projections, sdf and analytic in quads and boxes, the silhouette error is at most
-/// half of the error without (measured: 3.2–5.2× less), its 99th percentile no worse, and
+/// half of the error without (measured: 3.3–5.2× less), its 99th percentile no worse, and
 /// every pixel away from the silhouettes (none of the reference's 5×5 around it one) keeps
 /// its colour, and its depth to a few ulps (measured: at most 4e-7 relative). In quads the
 /// glyph pass blends its own edge pixels; in boxes an edge pass does.
@@ -250,6 +250,67 @@ fn coverage_blends_each_edge_by_its_exact_coverage() {
                     }
                 }
                 assert!(interior > 1000, "{label}: {interior} interior px");
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert_clean(&ctx);
+}
+
+/// Antialiasing by coverage follows outlines that curve within a pixel: 25 small glyphs
+/// (2–9 px across on screen, 8–13 px apart), each alone over the background, both
+/// projections, sdf and analytic in quads and boxes. The slab's straight sides over-cover
+/// such outlines; with the curvature's share taken off, the mean silhouette error is at most
+/// 0.29 of the error without antialiasing (measured: 3.98–4.07× less; the slab alone, with
+/// the curvature left out: 3.02–3.08× less, which fails).
+#[test]
+fn coverage_follows_curved_outlines() {
+    const MAX_SHARE: f64 = 0.29;
+    let ctx = context();
+    let size = (96, 96);
+    let glyphs: Vec<Ellipsoid> = (0..25)
+        .map(|k| {
+            let (x, y) = ((k % 5) as f64 - 2.0, (k / 5) as f64 - 2.0);
+            let rot = DQuat::from_euler(glam::EulerRot::XYZ, 0.9 * k as f64, 0.5 * x, 0.3 * y);
+            let radii = DVec3::new(
+                0.2 + 0.04 * (k % 4) as f64,
+                0.08 + 0.03 * (k % 3) as f64,
+                0.07,
+            );
+            let color = Vec3::new(0.9 - 0.1 * (k % 3) as f32, 0.5 + 0.1 * (k % 4) as f32, 0.3);
+            common::rotated_ellipsoid(DVec3::new(0.75 * x, 0.75 * y, 0.0), rot, radii, color)
+        })
+        .collect();
+    let camera = Camera::new(DVec3::new(0.0, 0.0, 8.0), DVec3::ZERO, DVec3::Y, 40.0).unwrap();
+    let mut scene = scene_of(glyphs, camera);
+    let mut failures = Vec::new();
+    for projection in [Projection::Perspective, Projection::Orthographic] {
+        scene.set_projection(projection);
+        let camera = scene.camera_or_default();
+        let mut r = Renderer::new(&ctx, &scene, size).unwrap();
+        let reference = drawn_reference(&r, &scene, &camera, size);
+        for method in ["analytic", "sdf", "analytic:proxy=box", "sdf:proxy=box"] {
+            let method: Method = method.parse().unwrap();
+            r.set_effects(&scene, Effects::NONE).unwrap();
+            let without = r.render(method, &camera).unwrap();
+            let (plain, n) = silhouette_error(&without, &reference);
+            r.set_effects(&scene, Effects::parse("aa=coverage").unwrap())
+                .unwrap();
+            let with = r.render(method, &camera).unwrap();
+            let (err, _) = silhouette_error(&with, &reference);
+            let label = format!("{projection:?} {method}");
+            eprintln!(
+                "{label}: mean {:.2}/255 (without {:.2}, {:.2}x), p99 {:.1} over {n} px",
+                err.mean,
+                plain.mean,
+                plain.mean / err.mean,
+                err.p99
+            );
+            if n < 300 || err.mean > MAX_SHARE * plain.mean {
+                failures.push(format!(
+                    "{label}: {n} px, mean {:.2} vs {:.2} without",
+                    err.mean, plain.mean
+                ));
             }
         }
     }

@@ -310,7 +310,7 @@ def render(
         ``"ao"``, ``"shadows"``, ``"ao,shadows"`` (``",map=N"`` for the per-glyph maps'
         resolution, default 12; 24 in a scene with cones): ambient occlusion and soft shadows;
         ``"aa"`` (``"aa=N"``: N shaded samples per silhouette pixel, default 8): antialiasing;
-        ``"aa=coverage"``: its cheaper form, each glyph's edge blended by its exact coverage
+        ``"aa=coverage"``: its cheaper form, each glyph's edge blended by its coverage in closed form
         (sdf and analytic, not cones); any combination, for the sdf, analytic and splat methods, ao and shadows also for the
         polygons (``--effects``; the README's "Effects").
     light : (float, float, float), optional

@@ -17,7 +17,16 @@
 // through the centre: needles thinner than a pixel are covered by their width, not by a
 // half-plane). The pixel square's coverage by that slab and the covered part's centroid along
 // the normal follow in closed form (the square's projection onto the normal has a
-// trapezoidal density). A few dozen operations per fragment, and no derivatives.
+// trapezoidal density). The outline is curved, the slab's sides straight: the near side is
+// the outline's tangent at the centre's radial projection δ/ρ, and the outline falls behind
+// it by κt²/2 at distance t along it (κ its curvature there), so across a chord of the
+// pixel of length L whose middle lies s from the tangent point the slab over-covers by
+// κ(L³/24 + s²L/2) (README, "Antialiasing by coverage": small glyphs' outlines curve a lot
+// within a pixel). That is the near side moved inward by κ(L²/24 + s²/2), L taken as the
+// square's longest chord across the normal: one shift, no second coverage. (Taking the area
+// off chord by chord, both sides, measured the same error to 0.02/255 and 1e7 more
+// instructions per frame on the 10,000-glyph grid.) The far side, which matters only for glyphs thinner than a pixel or
+// two, stays straight. A few dozen operations per fragment, and no derivatives.
 
 layout(location = 13) noperspective in vec2 v_rel;
 layout(location = 14) flat in vec3 v_conic;
@@ -26,9 +35,11 @@ layout(location = 16) flat in vec3 v_pixel_dy;
 layout(location = 17) flat in uint v_whole;  // 1: drawn whole by the glyph pass
 
 struct PixelSilhouette {
-    float dist;     // signed distance of the pixel centre from the outline, pixels (> 0 out)
-    vec2 normal;    // the outline's outward unit normal (screen axes of v_rel)
-    float width;    // the glyph's width along the normal through the pixel, pixels
+    float dist;       // signed distance of the pixel centre from the outline, pixels (> 0 out)
+    vec2 normal;      // the outline's outward unit normal (screen axes of v_rel)
+    float width;      // the glyph's width along the normal through the pixel, pixels
+    float curvature;  // the outline's curvature at the near side's tangent point, 1 / pixels
+    float along;      // the pixel centre's offset from that point along the tangent, pixels
 };
 
 PixelSilhouette pixel_silhouette() {
@@ -36,13 +47,22 @@ PixelSilhouette pixel_silhouette() {
     if (delta == vec2(0.0)) delta.x = 1e-6;  // the centre itself: any direction will do
     vec2 md = vec2(v_conic.x * delta.x + v_conic.y * delta.y,
                    v_conic.y * delta.x + v_conic.z * delta.y);  // ∇(ρ²) / 2
-    float rho = sqrt(max(dot(delta, md), 0.0));
-    float len = length(md);
-    float grad = len / max(rho, 1e-30);  // |∇ρ|
+    // 1/ρ and 1/|∇ρ| from two reciprocal square roots (the curvature needs both).
+    float inv_rho = inversesqrt(max(dot(delta, md), 1e-30));
+    float rho = dot(delta, md) * inv_rho;
+    float inv_len = inversesqrt(max(dot(md, md), 1e-30));
+    float inv_grad = rho * inv_len;  // 1 / |∇ρ|
     PixelSilhouette p;
-    p.normal = md / max(len, 1e-30);
-    p.dist = (rho - 1.0) / grad;
-    p.width = 2.0 / grad;
+    p.normal = md * inv_len;
+    p.dist = (rho - 1.0) * inv_grad;
+    p.width = 2.0 * inv_grad;
+    // The level set through the pixel is the outline scaled by ρ about the centre, so the
+    // outline's curvature at δ/ρ is ρ times the level set's at δ, which for ρ² = δᵀ C δ comes
+    // to det C / |∇ρ|³ (each factor of C scaled by 1/|∇ρ| first: no overflow for tiny glyphs).
+    vec3 c = v_conic * inv_grad;
+    p.curvature = (c.x * c.z - c.y * c.y) * inv_grad;
+    // The near side touches the outline at δ/ρ.
+    p.along = (1.0 - inv_rho) * dot(delta, vec2(-p.normal.y, p.normal.x));
     return p;
 }
 
@@ -54,14 +74,17 @@ PixelSilhouette pixel_silhouette() {
 // density Σ ± max(u + k, 0) / (a b) over k = h, e, −e, −h (signs +, −, −, +), so its CDF and
 // first moment below t are sums of the same four clamped polynomials, x²/2 and x²(x/3 − k/2)
 // with x = max(t + k, 0). b is kept above 1e-3 (a normal along a pixel axis: the square's
-// density is then a box blurred by a thousandth of a pixel).
+// density is then a box blurred by a thousandth of a pixel). The near side is first moved
+// inward by the curvature's share (above), by at most half the glyph's width there.
 vec2 pixel_coverage(PixelSilhouette s) {
     float a = max(abs(s.normal.x), abs(s.normal.y));
     float b = max(min(abs(s.normal.x), abs(s.normal.y)), 1e-3);
     float h = 0.5 * (a + b), e = 0.5 * (a - b);
     vec4 k = vec4(h, e, -e, -h);
     const vec4 signs = vec4(1.0, -1.0, -1.0, 1.0);
-    float hi = clamp(-s.dist, -h, h), lo = clamp(-s.dist - s.width, -h, h);
+    float shift = min(s.curvature * ((1.0 / 24.0) / (a * a) + 0.5 * s.along * s.along),
+                      0.5 * s.width);
+    float hi = clamp(-s.dist - shift, -h, h), lo = clamp(-s.dist - s.width, -h, h);
     vec4 x_hi = max(vec4(hi) + k, 0.0), x_lo = max(vec4(lo) + k, 0.0);
     vec4 q_hi = x_hi * x_hi, q_lo = x_lo * x_lo;
     float area = 0.5 * dot(signs, q_hi - q_lo);  // the covered fraction times a b

@@ -78,7 +78,10 @@ ScreenEllipse screen_ellipse(vec3 center, mat3 R, vec3 radii) {
 }
 
 // The outline's own rectangle: along its principal axes (u and the perpendicular), each
-// half-axis grown by `pad` pixels (shrunk where negative, to nothing at most), in screen pixels.
+// half-axis grown by the pixel square's half-extent along u, ½(|u_x| + |u_y|) (the same
+// along the perpendicular), and by `pad` pixels more: a pixel whose square meets the outline
+// has its centre within that of the outline's extreme along either axis, so it lies in the
+// rectangle (½ px for an outline along the pixel axes, √2/2 at 45°). In screen pixels.
 // `fits`: it is at most twice the screen's size; a larger one keeps the screen-aligned
 // rectangle instead (clamped to the screen), so that no vertex lies so far off screen that
 // the interpolated v_rel loses a pixel's precision.
@@ -97,7 +100,7 @@ OutlineRect outline_rect(ScreenEllipse el, float pad) {
                             + el.sigma.z * r.u.y * r.u.y, 0.0));
     float half_v = sqrt(max(el.sigma.x * v.x * v.x + 2.0 * el.sigma.y * v.x * v.y
                             + el.sigma.z * v.y * v.y, 0.0));
-    r.extent = max(vec2(half_u, half_v) + pad, 0.0);
+    r.extent = max(vec2(half_u, half_v) + (0.5 * (abs(r.u.x) + abs(r.u.y)) + pad), 0.0);
     r.fits = max(r.extent.x, r.extent.y) <= 2.0 * max(el.scale.x, el.scale.y);
     return r;
 }

@@ -5,17 +5,20 @@
 //! (shaders/common/screen_ellipse.glsl). Every pixel of the glyph's footprint is then either
 //! inside (its square wholly covered: drawn opaque, as without antialiasing) or an edge pixel
 //! (partly covered: the glyph shaded once, exactly, at the covered part's centroid and blended
-//! over what lies behind by the pixel's exact coverage; shaders/common/coverage.glsl).
+//! over what lies behind by the pixel's coverage, in closed form: the slab between the
+//! outline's tangents, less what the outline's curvature takes off it;
+//! shaders/common/coverage.glsl).
 //!
 //! In screen-space quads (the default proxy) that is one pass: the glyph pass draws in each
-//! outline's own rectangle (along the ellipse's axes) grown by the √2/2 pixel that reaches
-//! every pixel the outline crosses, with blending, and writes the edge pixels' depth too. Its
+//! outline's own rectangle (along the ellipse's axes) grown by the pixel square's half-extent
+//! along those axes (½ to √2/2 pixel), which reaches every pixel the outline crosses, with
+//! blending, and writes the edge pixels' depth too. Its
 //! fragment shaders run one intersection for both kinds of pixel, without branches (a CPU
 //! rasterizer runs every branch of a shader for every pixel). Nothing here is built for it.
 //! What an edge blends over is what was drawn before it: exact over the background and over
 //! glyphs drawn earlier; a glyph drawn later behind an edge pixel fails the depth test there,
-//! so that pixel keeps the background's share (mean error against the two-pass form: 1.24 →
-//! 1.29/255 on the FURY ROI, 4.65 → 4.74 on the 10,000 grid; README).
+//! so that pixel keeps the background's share (mean error against the two-pass form, measured
+//! at 02819d7: 1.24 → 1.29/255 on the FURY ROI, 4.65 → 4.74 on the 10,000 grid; README).
 //!
 //! In box proxies, whose faces do not reach the pixels just outside the silhouette, the glyph
 //! pass draws only the inside pixels; after every glyph is drawn the depth is copied here

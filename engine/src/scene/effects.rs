@@ -68,9 +68,10 @@ impl Effects {
     pub const DEFAULT_AA_SAMPLES: u32 = 8;
     /// Most samples per silhouette pixel accepted (`aa=N`).
     pub const MAX_AA_SAMPLES: u32 = 64;
-    /// `aa=coverage`: no recasting; each glyph's edge pixels are drawn in a second, blended
-    /// pass with the pixel's exact coverage by the glyph and one shading at the covered part's
-    /// centroid (README, "Antialiasing": cheaper, less exact). Stored as one sample per glyph
+    /// `aa=coverage`: no recasting; each glyph's edge pixels are blended (in quads by the glyph
+    /// pass itself, in boxes by a second pass) with the pixel's coverage by the glyph, in
+    /// closed form, and one shading at the covered part's centroid (README, "Antialiasing":
+    /// cheaper, less exact). Stored as one sample per glyph
     /// and pixel, which `aa=N` (N ≥ 2) never is.
     pub const AA_COVERAGE: u32 = 1;
 
