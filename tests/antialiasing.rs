@@ -14,7 +14,7 @@ use glyphmarch::render::{Attachments, Culling};
 use glyphmarch::scene::effects::Effects;
 use glyphmarch::scene::Cone;
 use glyphmarch::scene::Projection;
-use glyphmarch::{Camera, Ellipsoid, Method, Renderer, Scene};
+use glyphmarch::{Camera, Ellipsoid, Method, RenderedImage, Renderer, Scene};
 
 fn scene_of(glyphs: Vec<Ellipsoid>, camera: Camera) -> Scene {
     let mut scene = Scene::from_json(r#"{"glyphs": []}"#).unwrap();
@@ -42,6 +42,21 @@ fn drawn_reference(
         r.near_plane(camera),
         REFERENCE_SIDE,
     )
+}
+
+/// `method`'s image of `scene` without effects and with `aa=coverage` (in that order).
+fn without_and_with_coverage(
+    r: &mut Renderer,
+    scene: &Scene,
+    camera: &Camera,
+    method: Method,
+) -> (RenderedImage, RenderedImage) {
+    r.set_effects(scene, Effects::NONE).unwrap();
+    let without = r.render(method, camera).unwrap();
+    r.set_effects(scene, Effects::parse("aa=coverage").unwrap())
+        .unwrap();
+    let with = r.render(method, camera).unwrap();
+    (without, with)
 }
 
 /// Two overlapping ellipsoids (one edge over the background, one over the other glyph, and
@@ -209,12 +224,8 @@ fn coverage_blends_each_edge_by_its_exact_coverage() {
             let reference = drawn_reference(&r, &scene, &camera, size);
             for method in ["analytic", "sdf", "analytic:proxy=box", "sdf:proxy=box"] {
                 let method: Method = method.parse().unwrap();
-                r.set_effects(&scene, Effects::NONE).unwrap();
-                let without = r.render(method, &camera).unwrap();
+                let (without, with) = without_and_with_coverage(&mut r, &scene, &camera, method);
                 let (plain, n) = silhouette_error(&without, &reference);
-                r.set_effects(&scene, Effects::parse("aa=coverage").unwrap())
-                    .unwrap();
-                let with = r.render(method, &camera).unwrap();
                 let (err, _) = silhouette_error(&with, &reference);
                 let label = format!("{name} {projection:?} {method}");
                 eprintln!(
@@ -291,12 +302,8 @@ fn coverage_follows_curved_outlines() {
         let reference = drawn_reference(&r, &scene, &camera, size);
         for method in ["analytic", "sdf", "analytic:proxy=box", "sdf:proxy=box"] {
             let method: Method = method.parse().unwrap();
-            r.set_effects(&scene, Effects::NONE).unwrap();
-            let without = r.render(method, &camera).unwrap();
+            let (without, with) = without_and_with_coverage(&mut r, &scene, &camera, method);
             let (plain, n) = silhouette_error(&without, &reference);
-            r.set_effects(&scene, Effects::parse("aa=coverage").unwrap())
-                .unwrap();
-            let with = r.render(method, &camera).unwrap();
             let (err, _) = silhouette_error(&with, &reference);
             let label = format!("{projection:?} {method}");
             eprintln!(
@@ -358,11 +365,7 @@ fn coverage_reaches_every_partly_covered_pixel() {
             |c: [f64; 3]| (0..3).any(|k| (c[k] - background[k]).abs() * 255.0 >= 8.0);
         for method in ["analytic", "sdf", "analytic:proxy=box", "sdf:proxy=box"] {
             let method: Method = method.parse().unwrap();
-            r.set_effects(&scene, Effects::NONE).unwrap();
-            let without = r.render(method, &camera).unwrap();
-            r.set_effects(&scene, Effects::parse("aa=coverage").unwrap())
-                .unwrap();
-            let with = r.render(method, &camera).unwrap();
+            let (without, with) = without_and_with_coverage(&mut r, &scene, &camera, method);
             let bg = &without.rgba[..3]; // the corner pixel: no glyph reaches it
             let (mut partial, mut missed_without) = (0, 0);
             for (k, px) in reference.iter().enumerate() {
@@ -406,11 +409,7 @@ fn coverage_in_quads_is_one_pass() {
         let reference = drawn_reference(&r, &scene, &camera, size);
         for method in ["analytic", "sdf"] {
             let method: Method = method.parse().unwrap();
-            r.set_effects(&scene, Effects::NONE).unwrap();
-            let without = r.render(method, &camera).unwrap();
-            r.set_effects(&scene, Effects::parse("aa=coverage").unwrap())
-                .unwrap();
-            let with = r.render(method, &camera).unwrap();
+            let (without, with) = without_and_with_coverage(&mut r, &scene, &camera, method);
             let (plain, _) = silhouette_error(&without, &reference);
             let (err, _) = silhouette_error(&with, &reference);
             assert!(

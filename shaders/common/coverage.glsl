@@ -48,8 +48,9 @@ PixelSilhouette pixel_silhouette() {
     vec2 md = vec2(v_conic.x * delta.x + v_conic.y * delta.y,
                    v_conic.y * delta.x + v_conic.z * delta.y);  // ∇(ρ²) / 2
     // 1/ρ and 1/|∇ρ| from two reciprocal square roots (the curvature needs both).
-    float inv_rho = inversesqrt(max(dot(delta, md), 1e-30));
-    float rho = dot(delta, md) * inv_rho;
+    float rho2 = dot(delta, md);
+    float inv_rho = inversesqrt(max(rho2, 1e-30));
+    float rho = rho2 * inv_rho;
     float inv_len = inversesqrt(max(dot(md, md), 1e-30));
     float inv_grad = rho * inv_len;  // 1 / |∇ρ|
     PixelSilhouette p;
