@@ -54,7 +54,8 @@ void one_pass_main() {
 #ifdef EFFECT_MAPS
     color = apply_effects(color, v_glyph, u, n);
 #endif
-    out_color = vec4(color, clamp(cover.x, 0.0, 1.0));
+    float alpha = clamp(cover.x, 0.0, 1.0);
+    out_color = vec4(color * alpha, alpha);  // premultiplied (vk::pipeline's blending)
     float view_depth = edge ? dot(u * v_radii - v_eye_local, f) : z_start + s;
     gl_FragDepth = view_depth_depth(view_depth);
 #ifdef DEBUG_OUTPUTS

@@ -59,7 +59,8 @@ void main() {
     vec2 cover = pixel_coverage(s);
     if (v_whole == 1u || pixel_inside(s, 1e-3) || !(cover.x > 0.0)) discard;
     vec4 edge = edge_shade(s, cover);
-    out_color = vec4(edge.rgb, clamp(cover.x, 0.0, 1.0));
+    float alpha = clamp(cover.x, 0.0, 1.0);
+    out_color = vec4(edge.rgb * alpha, alpha);  // premultiplied (vk::pipeline's blending)
 #ifdef DEBUG_OUTPUTS
     out_debug = vec4(0.0);  // alpha 0: the debug attachment keeps what lies behind
 #endif

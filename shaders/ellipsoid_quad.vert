@@ -183,9 +183,9 @@ void main() {
     ScreenEllipse outline = screen_ellipse(in_center, R, radii);
 #endif
 #if defined(AA_EDGE) || defined(AA_ONE_PASS)
-    // Antialiasing by coverage draws in the outline's own rectangle, along its principal axes
-    // (a thin glyph at 45° costs its area, not its bounding square's), grown to the pixels
-    // whose squares the outline crosses. The quad stays in the same plane, so the glyph
+    // Antialiasing by coverage draws in a rectangle of the outline's (its own, along its
+    // principal axes, or the screen-aligned one: common/screen_ellipse.glsl), grown to the
+    // pixels whose squares the outline crosses. The quad stays in the same plane, so the glyph
     // pass's inside pixels keep their colours (the ray's entry into the box is found per
     // fragment).
     OutlineRect outline_box = outline_rect(outline, OUTLINE_PAD_PX);

@@ -169,7 +169,8 @@ void main() {
     color = apply_effects(color, v_glyph, q, normalize(n));
 #endif
 #ifdef AA_ONE_PASS
-    out_color = vec4(color, edge ? clamp(cover.x, 0.0, 1.0) : 1.0);
+    float alpha = edge ? clamp(cover.x, 0.0, 1.0) : 1.0;
+    out_color = vec4(color * alpha, alpha);  // premultiplied (vk::pipeline's blending)
     float depth = edge ? local_point_depth(p) : ray_depth(ray, t);
 #else
     out_color = vec4(color, 1.0);

@@ -77,14 +77,21 @@ ScreenEllipse screen_ellipse(vec3 center, mat3 R, vec3 radii) {
     return el;
 }
 
-// The outline's own rectangle: along its principal axes (u and the perpendicular), each
-// half-axis grown by the pixel square's half-extent along u, ½(|u_x| + |u_y|) (the same
-// along the perpendicular), and by `pad` pixels more: a pixel whose square meets the outline
-// has its centre within that of the outline's extreme along either axis, so it lies in the
-// rectangle (½ px for an outline along the pixel axes, √2/2 at 45°). In screen pixels.
-// `fits`: it is at most twice the screen's size; a larger one keeps the screen-aligned
-// rectangle instead (clamped to the screen), so that no vertex lies so far off screen that
-// the interpolated v_rel loses a pixel's precision.
+// The rectangle the glyph is drawn in, in screen pixels: the outline's own (along its
+// principal axes u and the perpendicular; a thin glyph at 45° costs its area, not its
+// bounding square's) where its area is at most ROTATED_RECT_SHARE of the screen-aligned
+// one's, else the screen-aligned one (lavapipe draws a rectangle along the pixel axes for
+// less, area for area, than a rotated one: on the 10,000-glyph grid, analytic, 3.16e8
+// instructions per frame with the outline's own always, 3.03e8 with the screen-aligned
+// always, 3.00e8 so; the image the same to 1/255 at all but a few pixels). Either is grown by the pixel square's half-extent
+// along its axis u, ½(|u_x| + |u_y|) (the same along the perpendicular), and by `pad` pixels
+// more: a pixel whose square meets the outline has its centre within that of the outline's
+// extreme along either axis, so it lies in the rectangle (½ px along the pixel axes, √2/2
+// at 45°). `fits`: it is at most twice the screen's size; a larger one keeps the
+// screen-aligned rectangle of the glyph's bounds instead (clamped to the screen), so that no
+// vertex lies so far off screen that the interpolated v_rel loses a pixel's precision.
+const float ROTATED_RECT_SHARE = 0.75;  // 0.65-1 measured alike, within 0.3 %
+
 struct OutlineRect {
     vec2 u;       // the outline's first principal axis (the second is its perpendicular)
     vec2 extent;  // half sizes along the two axes, pixels
@@ -101,6 +108,12 @@ OutlineRect outline_rect(ScreenEllipse el, float pad) {
     float half_v = sqrt(max(el.sigma.x * v.x * v.x + 2.0 * el.sigma.y * v.x * v.y
                             + el.sigma.z * v.y * v.y, 0.0));
     r.extent = max(vec2(half_u, half_v) + (0.5 * (abs(r.u.x) + abs(r.u.y)) + pad), 0.0);
+    // The screen-aligned one: half sizes √Σxx and √Σyy, grown by ½ pixel.
+    vec2 aligned = sqrt(max(el.sigma.xz, 0.0)) + (0.5 + pad);
+    if (!(r.extent.x * r.extent.y < ROTATED_RECT_SHARE * aligned.x * aligned.y)) {
+        r.u = vec2(1.0, 0.0);
+        r.extent = aligned;
+    }
     r.fits = max(r.extent.x, r.extent.y) <= 2.0 * max(el.scale.x, el.scale.y);
     return r;
 }

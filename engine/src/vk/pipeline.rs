@@ -82,12 +82,14 @@ pub struct GraphicsPipelineDesc<'a> {
     pub specialization: &'a [SpecValue],
     /// ORTHOGRAPHIC ([`ORTHOGRAPHIC_CONSTANT_ID`]): built for an orthographic camera.
     pub orthographic: bool,
-    /// Drawn over what is there: each attachment blended by its output's alpha (0 keeps the
-    /// pixel: `discard` costs a CPU rasterizer the whole shader), the alpha itself kept, and
-    /// depth tested but not written (what is drawn later still shows behind it).
+    /// Drawn over what is there: each attachment blended by its output's alpha, premultiplied
+    /// (the shader writes colour × alpha; alpha 0 keeps the pixel: `discard` costs a CPU
+    /// rasterizer the whole shader), and depth tested but not written (what is drawn later
+    /// still shows behind it).
     pub overlay: bool,
-    /// The colour attachment (location 0) blended by its output's alpha as an overlay's is,
-    /// depth written; any other attachment written as it is (needs `independentBlend`).
+    /// The colour attachment (location 0) blended by its output's alpha as an overlay's is
+    /// (premultiplied), depth written; any other attachment written as it is (needs
+    /// `independentBlend`).
     pub blended: bool,
 }
 
@@ -182,7 +184,12 @@ impl Pipeline {
             .depth_compare_op(desc.depth_compare);
         // An overlay blends every attachment alike (independentBlend is not required): its
         // shader writes alpha 0 wherever an attachment is to be kept. A blended pipeline
-        // blends the colour only.
+        // blends the colour only. Premultiplied ("over"): the shader writes colour × alpha,
+        // and every channel, alpha too, has the same factors (ONE, ONE_MINUS_SRC_ALPHA), so
+        // an opaque target stays opaque and an attachment under alpha 0 is kept as it is.
+        // Lavapipe blends the four channels as one then: 2.15e7 instructions per frame of
+        // straight alpha's blending on the 10,000-glyph grid's aa=coverage frame cost
+        // 1.0e7 so.
         let blend_attachments: Vec<vk::PipelineColorBlendAttachmentState> = desc
             .color_formats
             .iter()
@@ -192,11 +199,11 @@ impl Pipeline {
                     .color_write_mask(vk::ColorComponentFlags::RGBA),
                 true => vk::PipelineColorBlendAttachmentState::default()
                     .blend_enable(true)
-                    .src_color_blend_factor(vk::BlendFactor::SRC_ALPHA)
+                    .src_color_blend_factor(vk::BlendFactor::ONE)
                     .dst_color_blend_factor(vk::BlendFactor::ONE_MINUS_SRC_ALPHA)
                     .color_blend_op(vk::BlendOp::ADD)
-                    .src_alpha_blend_factor(vk::BlendFactor::ZERO)
-                    .dst_alpha_blend_factor(vk::BlendFactor::ONE)
+                    .src_alpha_blend_factor(vk::BlendFactor::ONE)
+                    .dst_alpha_blend_factor(vk::BlendFactor::ONE_MINUS_SRC_ALPHA)
                     .alpha_blend_op(vk::BlendOp::ADD)
                     .color_write_mask(vk::ColorComponentFlags::RGBA),
             })
