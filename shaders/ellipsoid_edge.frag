@@ -1,8 +1,9 @@
 #version 450
 // The edge pass of antialiasing by coverage (`--effects aa=coverage`; engine:
 // render::edge_blend) for glyphs drawn in box proxies (in quads the glyph pass blends its own
-// edge pixels: AA_ONE_PASS). Drawn after every glyph, in each ellipsoid's outline's own rectangle
-// grown by ½–√2/2 pixel (ellipsoid_quad.vert with AA_EDGE), blended over what is there
+// edge pixels: AA_ONE_PASS). Drawn after every glyph, in a rectangle of each ellipsoid's outline
+// (common/screen_ellipse.glsl: screen-aligned or the outline's own) grown by ½–√2/2 pixel
+// (ellipsoid_quad.vert with AA_EDGE), blended (premultiplied) over what is there
 // and depth-tested without writing depth. A pixel the glyph covers only partly (the glyph
 // pass left it: common/coverage.glsl) gets the glyph's colour at the covered part's centroid
 // — the ray through that point intersected exactly, shaded as the glyph pass shades, with its

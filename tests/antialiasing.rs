@@ -59,6 +59,49 @@ fn without_and_with_coverage(
     (without, with)
 }
 
+/// One `aa=coverage` case: `method`'s image without effects and with it, and their
+/// silhouette errors against the 64-ray reference (over `pixels` silhouette pixels).
+struct CoverageCase {
+    label: String,
+    without: RenderedImage,
+    with: RenderedImage,
+    plain: MeanP99,
+    err: MeanP99,
+    pixels: usize,
+}
+
+/// Calls `check` with every `aa=coverage` case of `scene` at `size` the tests look at — both
+/// projections, sdf and analytic in quads and in boxes — and the projection's reference.
+fn for_each_coverage_case(
+    ctx: &std::sync::Arc<glyphmarch::Context>,
+    scene: &mut Scene,
+    size: (u32, u32),
+    mut check: impl FnMut(&CoverageCase, &[ReferencePixel]),
+) {
+    for projection in [Projection::Perspective, Projection::Orthographic] {
+        scene.set_projection(projection);
+        let camera = scene.camera_or_default();
+        let mut r = Renderer::new(ctx, scene, size).unwrap();
+        let reference = drawn_reference(&r, scene, &camera, size);
+        for method in ["analytic", "sdf", "analytic:proxy=box", "sdf:proxy=box"] {
+            let method: Method = method.parse().unwrap();
+            let (without, with) = without_and_with_coverage(&mut r, scene, &camera, method);
+            let (plain, pixels) = silhouette_error(&without, &reference);
+            let (err, _) = silhouette_error(&with, &reference);
+            let label = format!("{projection:?} {method}");
+            let case = CoverageCase {
+                label,
+                without,
+                with,
+                plain,
+                err,
+                pixels,
+            };
+            check(&case, &reference);
+        }
+    }
+}
+
 /// Two overlapping ellipsoids (one edge over the background, one over the other glyph, and
 /// where they cut each other) and a block of touching, variously oriented ones.
 fn scenes() -> Vec<(&'static str, Scene)> {
@@ -207,7 +250,7 @@ fn only_silhouette_pixels_change() {
 
 /// Antialiasing by coverage (`aa=coverage`): on two overlapping glyphs and a block of touching
 /// ones, both projections, sdf and analytic in quads and boxes, the silhouette error is at most
-/// half of the error without (measured: 3.3–5.2× less), its 99th percentile no worse, and
+/// half of the error without (measured: 3.3–5.3× less), its 99th percentile no worse, and
 /// every pixel away from the silhouettes (none of the reference's 5×5 around it one) keeps
 /// its colour, and its depth to a few ulps (measured: at most 4e-7 relative). In quads the
 /// glyph pass blends its own edge pixels; in boxes an edge pass does.
@@ -217,52 +260,50 @@ fn coverage_blends_each_edge_by_its_exact_coverage() {
     let size = (96, 96);
     let mut failures = Vec::new();
     for (name, mut scene) in scenes() {
-        for projection in [Projection::Perspective, Projection::Orthographic] {
-            scene.set_projection(projection);
-            let camera = scene.camera_or_default();
-            let mut r = Renderer::new(&ctx, &scene, size).unwrap();
-            let reference = drawn_reference(&r, &scene, &camera, size);
-            for method in ["analytic", "sdf", "analytic:proxy=box", "sdf:proxy=box"] {
-                let method: Method = method.parse().unwrap();
-                let (without, with) = without_and_with_coverage(&mut r, &scene, &camera, method);
-                let (plain, n) = silhouette_error(&without, &reference);
-                let (err, _) = silhouette_error(&with, &reference);
-                let label = format!("{name} {projection:?} {method}");
-                eprintln!(
-                    "{label}: mean {:.2}/255 (without {:.2}), p99 {:.1} (without {:.1}) over {n} px",
+        for_each_coverage_case(&ctx, &mut scene, size, |case, reference| {
+            let CoverageCase {
+                without,
+                with,
+                plain,
+                err,
+                pixels: n,
+                ..
+            } = case;
+            let label = format!("{name} {}", case.label);
+            eprintln!(
+                "{label}: mean {:.2}/255 (without {:.2}), p99 {:.1} (without {:.1}) over {n} px",
+                err.mean, plain.mean, err.p99, plain.p99
+            );
+            if *n < 200 || err.mean * 2.0 > plain.mean || err.p99 > plain.p99 + 2.0 {
+                failures.push(format!(
+                    "{label}: {n} px, mean {:.2} vs {:.2}, p99 {:.1} vs {:.1}",
                     err.mean, plain.mean, err.p99, plain.p99
-                );
-                if n < 200 || err.mean * 2.0 > plain.mean || err.p99 > plain.p99 + 2.0 {
+                ));
+            }
+            let mut interior = 0;
+            for (k, away) in away_from_silhouettes(reference, size)
+                .into_iter()
+                .enumerate()
+            {
+                let (i, j) = (k % size.0 as usize, k / size.0 as usize);
+                assert!(with.depth[k].is_finite(), "{label}: depth at {i},{j}");
+                if !away {
+                    continue;
+                }
+                interior += 1;
+                // The colour exactly; the depth to a few ulps (in quads the glyph pass
+                // finds the same point from another point on the same ray).
+                let same = with.rgba[4 * k..4 * k + 3] == without.rgba[4 * k..4 * k + 3];
+                let dz = (with.depth[k] - without.depth[k]).abs()
+                    / without.depth[k].abs().max(f32::MIN_POSITIVE);
+                if !same || dz.is_nan() || dz > 1e-6 {
                     failures.push(format!(
-                        "{label}: {n} px, mean {:.2} vs {:.2}, p99 {:.1} vs {:.1}",
-                        err.mean, plain.mean, err.p99, plain.p99
+                        "{label}: interior pixel {i},{j} changed (depth by {dz:e})"
                     ));
                 }
-                let mut interior = 0;
-                for (k, away) in away_from_silhouettes(&reference, size)
-                    .into_iter()
-                    .enumerate()
-                {
-                    let (i, j) = (k % size.0 as usize, k / size.0 as usize);
-                    assert!(with.depth[k].is_finite(), "{label}: depth at {i},{j}");
-                    if !away {
-                        continue;
-                    }
-                    interior += 1;
-                    // The colour exactly; the depth to a few ulps (in quads the glyph pass
-                    // finds the same point from another point on the same ray).
-                    let same = with.rgba[4 * k..4 * k + 3] == without.rgba[4 * k..4 * k + 3];
-                    let dz = (with.depth[k] - without.depth[k]).abs()
-                        / without.depth[k].abs().max(f32::MIN_POSITIVE);
-                    if !same || dz.is_nan() || dz > 1e-6 {
-                        failures.push(format!(
-                            "{label}: interior pixel {i},{j} changed (depth by {dz:e})"
-                        ));
-                    }
-                }
-                assert!(interior > 1000, "{label}: {interior} interior px");
             }
-        }
+            assert!(interior > 1000, "{label}: {interior} interior px");
+        });
     }
     assert!(failures.is_empty(), "{failures:#?}");
     assert_clean(&ctx);
@@ -295,39 +336,35 @@ fn coverage_follows_curved_outlines() {
     let camera = Camera::new(DVec3::new(0.0, 0.0, 8.0), DVec3::ZERO, DVec3::Y, 40.0).unwrap();
     let mut scene = scene_of(glyphs, camera);
     let mut failures = Vec::new();
-    for projection in [Projection::Perspective, Projection::Orthographic] {
-        scene.set_projection(projection);
-        let camera = scene.camera_or_default();
-        let mut r = Renderer::new(&ctx, &scene, size).unwrap();
-        let reference = drawn_reference(&r, &scene, &camera, size);
-        for method in ["analytic", "sdf", "analytic:proxy=box", "sdf:proxy=box"] {
-            let method: Method = method.parse().unwrap();
-            let (without, with) = without_and_with_coverage(&mut r, &scene, &camera, method);
-            let (plain, n) = silhouette_error(&without, &reference);
-            let (err, _) = silhouette_error(&with, &reference);
-            let label = format!("{projection:?} {method}");
-            eprintln!(
-                "{label}: mean {:.2}/255 (without {:.2}, {:.2}x), p99 {:.1} over {n} px",
-                err.mean,
-                plain.mean,
-                plain.mean / err.mean,
-                err.p99
-            );
-            if n < 300 || err.mean > MAX_SHARE * plain.mean {
-                failures.push(format!(
-                    "{label}: {n} px, mean {:.2} vs {:.2} without",
-                    err.mean, plain.mean
-                ));
-            }
+    for_each_coverage_case(&ctx, &mut scene, size, |case, _| {
+        let CoverageCase {
+            label,
+            plain,
+            err,
+            pixels: n,
+            ..
+        } = case;
+        eprintln!(
+            "{label}: mean {:.2}/255 (without {:.2}, {:.2}x), p99 {:.1} over {n} px",
+            err.mean,
+            plain.mean,
+            plain.mean / err.mean,
+            err.p99
+        );
+        if *n < 300 || err.mean > MAX_SHARE * plain.mean {
+            failures.push(format!(
+                "{label}: {n} px, mean {:.2} vs {:.2} without",
+                err.mean, plain.mean
+            ));
         }
-    }
+    });
     assert!(failures.is_empty(), "{failures:#?}");
     assert_clean(&ctx);
 }
 
 /// Antialiasing by coverage reaches every pixel a glyph covers partly, whatever the outline's
-/// orientation on screen (the quads' glyph pass and the boxes' edge pass draw in the
-/// outline's own rectangle, grown by 0.75 px): thin glyphs at 0°, 20°, 45° and 70° on screen
+/// orientation on screen (the quads' glyph pass and the boxes' edge pass draw in a rectangle
+/// of the outline, screen-aligned or its own, grown by the pixel square's half-extent): thin glyphs at 0°, 20°, 45° and 70° on screen
 /// and a round one, each alone over the background, both projections, sdf and analytic in
 /// quads and in boxes. Every pixel the 64-ray reference shows
 /// partly covered and at least 8/255 off the background — most of them background without

@@ -9,9 +9,10 @@
 //! outline's tangents, less what the outline's curvature takes off it;
 //! shaders/common/coverage.glsl).
 //!
-//! In screen-space quads (the default proxy) that is one pass: the glyph pass draws in each
-//! outline's own rectangle (along the ellipse's axes) grown by the pixel square's half-extent
-//! along those axes (½ to √2/2 pixel), which reaches every pixel the outline crosses, with
+//! In screen-space quads (the default proxy) that is one pass: the glyph pass draws in a
+//! rectangle of each outline (the screen-aligned one, or the outline's own along the ellipse's
+//! axes where that is much smaller) grown by the pixel square's half-extent along its axes
+//! (½ to √2/2 pixel), which reaches every pixel the outline crosses, with premultiplied
 //! blending, and writes the edge pixels' depth too. Its
 //! fragment shaders run one intersection for both kinds of pixel, without branches (a CPU
 //! rasterizer runs every branch of a shader for every pixel). Nothing here is built for it.
