@@ -140,6 +140,9 @@ void main() {
     vec3 m_f = radii * (Rt * f);  // Mᵀf = Λ Rᵀ f
     float extent_f = length(m_f);  // half depth extent of the ellipsoid along f
     vec4 rect;
+#ifdef AA_COVERAGE
+    ScreenEllipse outline = screen_ellipse(in_center, R, radii);
+#endif
 #ifdef QUAD_BOUNDS_BOX
     // Superquadrics fill their box beyond the ellipsoid of the same radii: bound the box.
     float reach_f = dot(half_size, abs(Rt * f));  // the box's half depth extent
@@ -164,6 +167,12 @@ void main() {
     } else if (box_bounds) {
         rect = clipped_box_rect(c, Rt, half_size, row0, row1, f, near);
     } else {
+#if defined(AA_EDGE) || defined(AA_ONE_PASS)
+        // The outline's screen-aligned rectangle is this bound (the silhouette's extremes
+        // along x and y): taken from it, not computed twice per vertex.
+        vec2 half_px = sqrt(max(outline.sigma.xz, 0.0));
+        rect = vec4(outline.centre - half_px, outline.centre + half_px) / outline.scale.xyxy;
+#else
         vec3 m_u = radii * (Rt * row0), m_v = radii * (Rt * row1);
         float c_u = dot(row0, c), c_v = dot(row1, c);
         float A = (c_f - extent_f) * (c_f + extent_f);
@@ -172,6 +181,7 @@ void main() {
         float hu = sqrt(dot(xu, xu) + dot(wu, wu)), hv = sqrt(dot(xv, xv) + dot(wv, wv));
         float Bu = c_u * c_f - dot(m_u, m_f), Bv = c_v * c_f - dot(m_v, m_f);
         rect = vec4(Bu - hu, Bv - hv, Bu + hu, Bv + hv) / A;
+#endif
         // A fraction of a pixel of slack for the fragment tests' own rounding (and the SDF's
         // hit tolerance, 1e-4 of the glyph's size) at the silhouette.
         // (one pixel is |row0| / a of NDC x and |row1| / a of y, a = pixels_per_unit).
@@ -185,9 +195,6 @@ void main() {
     rect = clamp(rect, -1.0, 1.0);
     vec2 ndc = vec2((gl_VertexIndex & 1) == 0 ? rect.x : rect.z,
                     (gl_VertexIndex & 2) == 0 ? rect.y : rect.w);
-#ifdef AA_COVERAGE
-    ScreenEllipse outline = screen_ellipse(in_center, R, radii);
-#endif
 #if defined(AA_EDGE) || defined(AA_ONE_PASS)
     // Antialiasing by coverage draws in a rectangle of the outline's (its own, along its
     // principal axes, or the screen-aligned one: common/screen_ellipse.glsl), grown to the

@@ -99,14 +99,20 @@ struct OutlineRect {
 };
 
 OutlineRect outline_rect(ScreenEllipse el, float pad) {
-    float angle = 0.5 * atan(2.0 * el.sigma.y, el.sigma.x - el.sigma.z);
+    // Σ's principal axes in closed form, without trigonometry (a CPU rasterizer evaluates
+    // this per vertex): the larger eigenvalue λ₁ = (a + c)/2 + r, r = √(((a − c)/2)² + b²),
+    // its eigenvector (h + r, b) where h = (a − c)/2 ≥ 0, else (b, r − h) (the one without
+    // cancellation), and the half sizes along the axes √λ₁ and √λ₂, λ₂ = det Σ / λ₁.
+    float h = 0.5 * (el.sigma.x - el.sigma.z), b = el.sigma.y;
+    float r_disc = sqrt(h * h + b * b);
+    float lambda1 = 0.5 * (el.sigma.x + el.sigma.z) + r_disc;
+    float lambda2 = (el.sigma.x * el.sigma.z - b * b) / max(lambda1, 1e-30);
+    vec2 axis = h >= 0.0 ? vec2(h + r_disc, b) : vec2(b, r_disc - h);
+    float axis_len = length(axis);
     OutlineRect r;
-    r.u = vec2(cos(angle), sin(angle));
-    vec2 v = vec2(-r.u.y, r.u.x);
-    float half_u = sqrt(max(el.sigma.x * r.u.x * r.u.x + 2.0 * el.sigma.y * r.u.x * r.u.y
-                            + el.sigma.z * r.u.y * r.u.y, 0.0));
-    float half_v = sqrt(max(el.sigma.x * v.x * v.x + 2.0 * el.sigma.y * v.x * v.y
-                            + el.sigma.z * v.y * v.y, 0.0));
+    r.u = axis_len > 0.0 ? axis / axis_len : vec2(1.0, 0.0);
+    float half_u = sqrt(max(lambda1, 0.0));
+    float half_v = sqrt(max(lambda2, 0.0));
     r.extent = max(vec2(half_u, half_v) + (0.5 * (abs(r.u.x) + abs(r.u.y)) + pad), 0.0);
     // The screen-aligned one: half sizes √Σxx and √Σyy, grown by ½ pixel.
     vec2 aligned = sqrt(max(el.sigma.xz, 0.0)) + (0.5 + pad);
