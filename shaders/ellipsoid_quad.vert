@@ -24,9 +24,11 @@
 #include "common/config.glsl"
 #include "common/glyph.glsl"
 #include "common/frame.glsl"
-#ifdef LISTED_INSTANCES
+#if defined(LISTED_INSTANCES) || defined(PULLED_RECORDS)
 // The raster half of the `splat` hybrid: instance i is glyph list[i] of the records buffer,
-// as the splat pass listed it (as in ellipsoid_box.vert).
+// as the splat pass listed it (as in ellipsoid_box.vert). Pulled records: vertex v is corner
+// v mod 4 of glyph v / 4 (many quads per draw: a CPU driver runs the vertex shader and its
+// draw set-up per instance, 4 corners in 8 lanes).
 vec3 in_center;
 float in_radius;
 uvec2 in_ratios;
@@ -117,6 +119,14 @@ vec4 clipped_box_rect(vec3 c, mat3 Rt, vec3 half_size, vec3 row0, vec3 row1, vec
 void main() {
 #ifdef LISTED_INSTANCES
     InstanceRecord record = frame.splat_instances.g[frame.splat_raster.list[gl_InstanceIndex]];
+    in_center = record.center;
+    in_radius = record.radius;
+    in_ratios = uvec2(record.ratios & 0xFFFFu, record.ratios >> 16);
+    in_rotation = uvec2(record.rot_lo, record.rot_hi);
+    in_color = unpackUnorm4x8(record.color);
+#elif defined(PULLED_RECORDS)
+    uint glyph_index = uint(gl_VertexIndex) >> 2;
+    InstanceRecord record = frame.glyph_records.g[glyph_index];
     in_center = record.center;
     in_radius = record.radius;
     in_ratios = uvec2(record.ratios & 0xFFFFu, record.ratios >> 16);
@@ -236,6 +246,8 @@ void main() {
     v_glyph = in_record;
 #elif defined(LISTED_INSTANCES)
     v_glyph = frame.splat_raster.list[gl_InstanceIndex];  // the record listed, not the slot
+#elif defined(PULLED_RECORDS)
+    v_glyph = glyph_index;
 #else
     v_glyph = gl_InstanceIndex;
 #endif

@@ -133,6 +133,16 @@ fn culled_images_equal_unculled_ones(projection: Projection) {
         culled_somewhere,
         "occlusion culling never skipped a tenth of the glyphs"
     );
+    // The unculled quads (sdf, analytic, boxes, superquadric) pull their records, many per
+    // draw; occlusion culling's lists are drawn as instances: the two paths drew the same
+    // images above.
+    assert_eq!(plain.pulled_pipelines(), 4, "{:?}", plain.built_pipelines());
+    assert_eq!(
+        culled.pulled_pipelines(),
+        0,
+        "{:?}",
+        culled.built_pipelines()
+    );
     // Switching back to frustum culling draws the same image again.
     culled.set_culling(Culling::Frustum).unwrap();
     let camera = &cameras[0].1;

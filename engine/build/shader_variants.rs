@@ -159,6 +159,26 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
         // Orientation letters (render/label_overlay.rs).
         add(&["label.vert", "label.frag"], with(&[]));
     }
+    // Every quad glyph pipeline but occlusion culling's, the splat's raster half, the edge
+    // pass and those with `aa` also pulls its records (render/box_proxy.rs, `pulls`): the same
+    // shaders with PULLED_RECORDS.
+    let pulled: Vec<_> = out
+        .iter()
+        .filter(|(_, d)| {
+            let has = |k: &str| d.iter().any(|(name, _)| *name == k);
+            has("QUAD_PROXY")
+                && !has("EFFECT_AA")
+                && !has("LISTED_ORIGINS")
+                && !has("LISTED_INSTANCES")
+                && !has("SPLAT_PARAMS")
+        })
+        .map(|(f, d)| {
+            let mut d = d.clone();
+            d.push(("PULLED_RECORDS", "1"));
+            (*f, d)
+        })
+        .collect();
+    out.extend(pulled);
     // Occlusion culling (render/occlusion.rs).
     out.push(("occlusion_cull.comp", Vec::new()));
     out.push(("depth_pyramid.comp", Vec::new()));

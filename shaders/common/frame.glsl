@@ -2,7 +2,7 @@
 // Positions are relative to the scene origin chosen on the CPU in f64, so scenes far from the
 // world origin keep f32 precision near the camera.
 #include "common/config.glsl"
-#ifdef SPLAT_PARAMS
+#if defined(SPLAT_PARAMS) || defined(PULLED_RECORDS)
 #include "common/glyph.glsl"
 #include "common/splat.glsl"
 #endif
@@ -45,9 +45,15 @@ layout(push_constant) uniform Frame {
     AaVisibility aa_vis;        // nearest glyph per pixel (engine: render::antialias)
 #elif defined(AA_EDGE)
     EdgeDepth edge_depth;       // the depth drawn (engine: render::edge_blend)
+#elif defined(PULLED_RECORDS)
+    Instances glyph_records;    // the quads' records, pulled by the vertex shader (the push
+                                // constants are full: the slot no visibility words need)
 #else
     uint64_t no_aa_vis;
 #endif
+#endif
+#if defined(PULLED_RECORDS) && !(defined(EFFECT_MAPS) || defined(EFFECT_AA) || defined(AA_COVERAGE))
+    Instances glyph_records;    // the quads' records, pulled by the vertex shader
 #endif
 } frame;
 

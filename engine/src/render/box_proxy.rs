@@ -108,6 +108,33 @@ impl ProxyShader {
 /// The two triangles of a quad whose corner `c` is at (c&1, c>>1&1); drawn without culling.
 pub(crate) const QUAD_INDICES: [u16; 6] = [0, 1, 2, 2, 1, 3];
 
+/// Quads per draw when the records are pulled: 1,020 indices. Lavapipe's draw module cuts
+/// an indexed draw into segments of 1,024 indices and shades each segment's vertices on their
+/// own, so a quad across a segment's end has its shared corners shaded twice (58 more vertex
+/// invocations than corners on the 10,000-glyph grid in draws of 16,384 quads); in draws of
+/// whole segments none is.
+const PULLED_CHUNK: u32 = 170;
+
+/// [`QUAD_INDICES`] for `PULLED_CHUNK` consecutive quads, quad q's corners at 4q..4q+3.
+fn pulled_quad_indices() -> Vec<u16> {
+    (0..PULLED_CHUNK as u16)
+        .flat_map(|q| QUAD_INDICES.map(|i| 4 * q + i))
+        .collect()
+}
+
+/// How a proxy pass's vertex shader gets its glyphs' records.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RecordSource {
+    /// One instance per glyph, its record as instance-rate vertex input.
+    Instances,
+    /// Occlusion culling's listed copies as instances, each one's record index in a second
+    /// vertex stream (effects under occlusion culling).
+    ListedOrigins,
+    /// Quads only: pulled from the records' buffer by vertex index, many quads per draw
+    /// ([`ProxyPass::pulls`] says where).
+    Pulled,
+}
+
 /// One box- or quad-proxy pipeline: its shader and its proxy's index buffer.
 pub struct ProxyPass {
     pipeline: Pipeline,
@@ -123,6 +150,9 @@ pub struct ProxyPass {
     /// Whether it draws occlusion culling's listed copies with their record indices beside
     /// them (a second vertex stream: effects under occlusion culling).
     pub listed_origins: bool,
+    /// Whether its vertex shader pulls each quad's record from the records' buffer (quads
+    /// only, not under occlusion culling): many quads per draw instead of one instance each.
+    pub pulled: bool,
 }
 
 impl ProxyPass {
@@ -137,8 +167,10 @@ impl ProxyPass {
         attachments: Attachments,
         projection: Projection,
         effects: Effects,
-        listed_origins: bool,
+        records: RecordSource,
     ) -> Result<Self> {
+        let pulled = records == RecordSource::Pulled;
+        debug_assert!(!pulled || Self::pulls(shader, proxy, effects, true));
         let mut bindings = vec![ellipsoid_binding(0)];
         let mut attributes = ellipsoid_attributes(0, 0).to_vec();
         let mut proxy = proxy;
@@ -189,22 +221,32 @@ impl ProxyPass {
         if one_pass {
             defines.push(("AA_ONE_PASS", "1"));
         }
-        let listed_origins = listed_origins && effects.any();
+        let listed_origins = records == RecordSource::ListedOrigins && effects.any();
         if listed_origins {
             defines.push(("LISTED_ORIGINS", "1"));
             let (binding, attribute) = record_index_stream(1, 5);
             bindings.push(binding);
             attributes.push(attribute);
         }
-        let push_constant_size = EffectFrameConstants::push_size(effects);
+        if pulled {
+            defines.push(("PULLED_RECORDS", "1"));
+            bindings.clear();
+            attributes.clear();
+        }
+        let push_constant_size = match pulled {
+            true => EffectFrameConstants::push_size(effects)
+                .max(EffectFrameConstants::records_offset(effects) + 8),
+            false => EffectFrameConstants::push_size(effects),
+        };
         let listed = if listed_origins { ", listed" } else { "" };
+        let pulled_name = if pulled { " (pulled)" } else { "" };
         let name = match effects.any() {
             true => format!(
-                "{} proxies: {} with {effects}{listed}",
+                "{} proxies{pulled_name}: {} with {effects}{listed}",
                 proxy.name(),
                 shader.label()
             ),
-            false => format!("{} proxies: {}", proxy.name(), shader.label()),
+            false => format!("{} proxies{pulled_name}: {}", proxy.name(), shader.label()),
         };
         let pipeline = Pipeline::graphics(
             ctx,
@@ -233,8 +275,13 @@ impl ProxyPass {
             },
         )?;
         let box_indices = box_indices();
+        let pulled_indices;
         let index_data: &[u16] = match proxy {
             Proxy::Box => &box_indices,
+            Proxy::Quad if pulled => {
+                pulled_indices = pulled_quad_indices();
+                &pulled_indices
+            }
             Proxy::Quad => &QUAD_INDICES,
         };
         let indices = upload_device_local(
@@ -251,7 +298,19 @@ impl ProxyPass {
             proxy,
             effects,
             listed_origins,
+            pulled,
         })
+    }
+
+    /// Whether a pass of `shader` in `proxy` for `effects` pulls its records, where the caller
+    /// `allows` it (the device has buffer addresses; not occlusion culling's lists, drawn as
+    /// instances): quads only, and not where the push constants' last slot holds
+    /// antialiasing's visibility words (`aa`) or the depth the edge pass compares with.
+    pub fn pulls(shader: ProxyShader, proxy: Proxy, effects: Effects, allows: bool) -> bool {
+        allows
+            && proxy == Proxy::Quad
+            && !matches!(shader, ProxyShader::Edge | ProxyShader::Cone { .. })
+            && !effects.aa_recast()
     }
 
     /// Draws the `ranges` (first, count) of `glyphs` inside the target's rendering; `frame` is
@@ -264,6 +323,23 @@ impl ProxyPass {
         glyphs: &InstanceBuffer,
         ranges: &[(u32, u32)],
     ) {
+        if self.pulled {
+            let offset = EffectFrameConstants::records_offset(self.effects);
+            debug_assert_eq!(
+                std::mem::size_of::<F>() as u32,
+                EffectFrameConstants::push_size(self.effects)
+            );
+            let address = glyphs.buffer.device_address();
+            pass.bind_pipeline_with_address(&self.pipeline, frame, address, offset)
+                .indexed_pulled(
+                    (&self.indices, vk::IndexType::UINT16),
+                    QUAD_INDICES.len() as u32,
+                    4,
+                    PULLED_CHUNK,
+                    ranges,
+                );
+            return;
+        }
         pass.bind_pipeline(&self.pipeline, frame).indexed_instanced(
             &[&glyphs.buffer],
             (&self.indices, vk::IndexType::UINT16),

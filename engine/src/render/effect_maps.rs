@@ -53,11 +53,25 @@ pub struct EffectFrameConstants {
     pub frame: FrameConstants,
     /// Device address of the maps.
     pub maps: u64,
-    /// Device address of the visibility words (render::antialias).
+    /// Device address of the visibility words (render::antialias); in a pipeline that reads
+    /// none (no `aa`, no edge pass) whose quads pull their records, the records' address
+    /// (render::box_proxy, `pulled`).
     pub aa_visibility: u64,
 }
 
 impl EffectFrameConstants {
+    /// Where a pipeline built for `effects` whose quads pull their records finds the records'
+    /// address among its push constants: in the slot of the visibility words with effects
+    /// (those pipelines read none), after the plain frame constants without (the push
+    /// constants of a pipeline with effects are full: 128 bytes, Vulkan's minimum limit).
+    pub fn records_offset(effects: Effects) -> u32 {
+        let bytes = match effects.any() {
+            true => std::mem::offset_of!(EffectFrameConstants, aa_visibility),
+            false => std::mem::size_of::<FrameConstants>(),
+        };
+        bytes as u32
+    }
+
     /// The push-constant bytes of a glyph pipeline built for `effects`: these with any
     /// effect, the plain frame constants without.
     pub fn push_size(effects: Effects) -> u32 {

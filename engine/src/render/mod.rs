@@ -37,7 +37,7 @@ use crate::scene::{Camera, EllipsoidInstance, FrameConstants, Scene};
 use crate::vk::command::{submit_once, Encoder, RenderPass};
 use crate::vk::{Context, Image};
 use antialias::AntialiasPass;
-use box_proxy::{ProxyPass, ProxyShader};
+use box_proxy::{ProxyPass, ProxyShader, RecordSource};
 use culling::{visible_ranges, Brick, BrickSorter, Frustum};
 use edge_blend::EdgeDepth;
 use effect_maps::{EffectFrameConstants, EffectMaps};
@@ -223,6 +223,12 @@ impl Renderer {
     /// Number of ellipsoid glyphs on the device.
     pub fn glyph_count(&self) -> u32 {
         self.ellipsoids.as_ref().map_or(0, |e| e.count)
+    }
+
+    /// How many of the proxy pipelines built so far pull their records (quads drawn many per
+    /// draw: render::box_proxy::RecordSource::Pulled) rather than take them as instances.
+    pub fn pulled_pipelines(&self) -> usize {
+        self.proxies.iter().filter(|p| p.pulled).count()
     }
 
     /// Names of the pipelines built so far (what "model only what the scene requires" means
@@ -593,7 +599,7 @@ impl Renderer {
                 self.target.attachments,
                 self.projection,
                 cone_variant,
-                false,
+                RecordSource::Instances,
             )?);
         }
         let effects = self.frame_effects(method);
@@ -635,6 +641,9 @@ impl Renderer {
         if let (true, Some(occ)) = (listed, &mut self.occlusion) {
             occ.keep_origins(&self.ctx)?;
         }
+        // Quads pull their records (many per draw) where the device has buffer addresses,
+        // except under occlusion culling, whose lists are drawn as instances.
+        let pulled = !self.occlusion_culls(method) && self.ctx.info.buffer_device_address;
         if let Some((shader, proxy)) = proxy_shader(method) {
             let variant = effects.shader_variant();
             let mut passes = vec![(shader, proxy)];
@@ -642,11 +651,19 @@ impl Renderer {
                 passes.push((ProxyShader::Edge, Proxy::Quad));
             }
             for (shader, proxy) in passes {
+                let records = if listed {
+                    RecordSource::ListedOrigins
+                } else if ProxyPass::pulls(shader, proxy, variant, pulled) {
+                    RecordSource::Pulled
+                } else {
+                    RecordSource::Instances
+                };
                 if !self.proxies.iter().any(|p| {
                     p.shader == shader
                         && p.proxy == proxy
                         && p.effects == variant
                         && p.listed_origins == listed
+                        && p.pulled == (records == RecordSource::Pulled)
                 }) {
                     self.proxies.push(ProxyPass::new(
                         &self.ctx,
@@ -655,7 +672,7 @@ impl Renderer {
                         self.target.attachments,
                         self.projection,
                         variant,
-                        listed,
+                        records,
                     )?);
                 }
             }
@@ -1002,6 +1019,7 @@ impl Renderer {
                     && p.proxy == proxy
                     && p.effects == effects.shader_variant()
                     && p.listed_origins == effects.any()
+                    && !p.pulled
             })
         });
         let maps = self.effect_maps().filter(|_| effects.maps());

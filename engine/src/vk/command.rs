@@ -544,6 +544,31 @@ impl<'a> RenderPass<'_, 'a> {
             _pass: PhantomData,
         }
     }
+
+    /// [`bind_pipeline`](Self::bind_pipeline), then `address` (a buffer device address)
+    /// pushed at byte `offset` (a vertex-pulling pipeline's records: after `constants`, or in
+    /// a slot of theirs its shaders do not read).
+    pub fn bind_pipeline_with_address<T: bytemuck::Pod>(
+        &mut self,
+        pipeline: &Pipeline,
+        constants: &T,
+        address: u64,
+        offset: u32,
+    ) -> Draws<'_, 'a> {
+        let draws = self.bind_pipeline(pipeline, constants);
+        // SAFETY: recording; the pipeline's layout has a push-constant range for both stages
+        // reaching offset + 8 bytes (ProxyPass sizes it so for pulled records).
+        unsafe {
+            draws.raw.ctx.device.cmd_push_constants(
+                draws.raw.cmd,
+                pipeline.layout,
+                vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+                offset,
+                bytemuck::bytes_of(&address),
+            )
+        };
+        draws
+    }
 }
 
 impl Drop for RenderPass<'_, '_> {
@@ -612,6 +637,47 @@ impl Draws<'_, '_> {
                     .device
                     .cmd_draw_indexed(self.raw.cmd, index_count, count, 0, 0, first)
             };
+        }
+    }
+
+    /// Non-instanced, indexed draws of `ranges` (first, count) of primitives that each take
+    /// `vertices` consecutive vertex indices (the vertex shader pulls its record from
+    /// gl_VertexIndex / vertices): `indices` holds the index pattern of `chunk` such
+    /// primitives, drawn as many times as a range needs, each time from the range's first
+    /// vertex (vertexOffset).
+    pub fn indexed_pulled(
+        &mut self,
+        indices: (&Buffer, vk::IndexType),
+        indices_per_primitive: u32,
+        vertices: u32,
+        chunk: u32,
+        ranges: &[(u32, u32)],
+    ) {
+        let Raw { ctx, cmd } = self.raw;
+        // SAFETY: recording, inside rendering with a bound pipeline without vertex input; the
+        // index buffer is live.
+        unsafe {
+            ctx.device
+                .cmd_bind_index_buffer(cmd, indices.0.raw, 0, indices.1)
+        };
+        for &(first, count) in ranges {
+            let mut done = 0;
+            while done < count {
+                let n = (count - done).min(chunk);
+                let vertex_offset = ((first + done) as u64 * vertices as u64) as i32;
+                // SAFETY: as above; the indices stay within the buffer's `chunk` primitives.
+                unsafe {
+                    ctx.device.cmd_draw_indexed(
+                        cmd,
+                        n * indices_per_primitive,
+                        1,
+                        0,
+                        vertex_offset,
+                        0,
+                    )
+                };
+                done += n;
+            }
         }
     }
 
