@@ -4,9 +4,10 @@
 // needs is computed here once and passed flat, so fragments do no per-glyph set-up.
 #include "common/config.glsl"
 #include "common/glyph.glsl"
-#ifdef LISTED_INSTANCES
+#if defined(LISTED_INSTANCES) || defined(PULLED_RECORDS)
 // The raster half of the `splat` hybrid: instance i is glyph list[i] of the records buffer,
-// as the splat pass listed it.
+// as the splat pass listed it. Pulled records: vertex v is corner v mod 8 of glyph v / 8
+// (many boxes per draw: a CPU driver runs its draw set-up once per instance).
 #include "common/frame.glsl"
 vec3 in_center;
 float in_radius;
@@ -57,6 +58,14 @@ void main() {
     in_ratios = uvec2(record.ratios & 0xFFFFu, record.ratios >> 16);
     in_rotation = uvec2(record.rot_lo, record.rot_hi);
     in_color = unpackUnorm4x8(record.color);
+#elif defined(PULLED_RECORDS)
+    uint glyph_index = uint(gl_VertexIndex) >> 3;
+    InstanceRecord record = frame.glyph_records.g[glyph_index];
+    in_center = record.center;
+    in_radius = record.radius;
+    in_ratios = uvec2(record.ratios & 0xFFFFu, record.ratios >> 16);
+    in_rotation = uvec2(record.rot_lo, record.rot_hi);
+    in_color = unpackUnorm4x8(record.color);
 #endif
     mat3 R = rotation_matrix(unpack_rotation(in_rotation));
     vec3 radii = unpack_radii(in_radius, in_ratios);
@@ -86,6 +95,8 @@ void main() {
     v_glyph = in_record;
 #elif defined(LISTED_INSTANCES)
     v_glyph = frame.splat_raster.list[gl_InstanceIndex];  // the record listed, not the slot
+#elif defined(PULLED_RECORDS)
+    v_glyph = glyph_index;
 #else
     v_glyph = gl_InstanceIndex;
 #endif

@@ -133,10 +133,10 @@ fn culled_images_equal_unculled_ones(projection: Projection) {
         culled_somewhere,
         "occlusion culling never skipped a tenth of the glyphs"
     );
-    // The unculled quads (sdf, analytic, boxes, superquadric) pull their records, many per
-    // draw; occlusion culling's lists are drawn as instances: the two paths drew the same
-    // images above.
-    assert_eq!(plain.pulled_pipelines(), 4, "{:?}", plain.built_pipelines());
+    // The unculled proxies (sdf in quads and in boxes, analytic, boxes, superquadric) pull
+    // their records, many per draw; occlusion culling's lists are drawn as instances: the two
+    // paths drew the same images above.
+    assert_eq!(plain.pulled_pipelines(), 5, "{:?}", plain.built_pipelines());
     assert_eq!(
         culled.pulled_pipelines(),
         0,

@@ -159,15 +159,24 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
         // Orientation letters (render/label_overlay.rs).
         add(&["label.vert", "label.frag"], with(&[]));
     }
-    // Every quad glyph pipeline but occlusion culling's, the splat's raster half, the edge
+    // Every proxy glyph pipeline but occlusion culling's, the splat's raster half, the edge
     // pass and those with `aa` also pulls its records (render/box_proxy.rs, `pulls`): the same
     // shaders with PULLED_RECORDS.
     let pulled: Vec<_> = out
         .iter()
-        .filter(|(_, d)| {
+        .filter(|(f, d)| {
             let has = |k: &str| d.iter().any(|(name, _)| *name == k);
-            has("QUAD_PROXY")
+            let proxy_files = [
+                "ellipsoid_box.vert",
+                "ellipsoid_quad.vert",
+                "ellipsoid_sdf.frag",
+                "ellipsoid_analytic.frag",
+                "box_flat.frag",
+                "superquadric_sdf.frag",
+            ];
+            proxy_files.contains(f)
                 && !has("EFFECT_AA")
+                && !has("AA_EDGE")
                 && !has("LISTED_ORIGINS")
                 && !has("LISTED_INSTANCES")
                 && !has("SPLAT_PARAMS")

@@ -108,17 +108,38 @@ impl ProxyShader {
 /// The two triangles of a quad whose corner `c` is at (c&1, c>>1&1); drawn without culling.
 pub(crate) const QUAD_INDICES: [u16; 6] = [0, 1, 2, 2, 1, 3];
 
-/// Quads per draw when the records are pulled: 1,020 indices. Lavapipe's draw module cuts
-/// an indexed draw into segments of 1,024 indices and shades each segment's vertices on their
-/// own, so a quad across a segment's end has its shared corners shaded twice (58 more vertex
-/// invocations than corners on the 10,000-glyph grid in draws of 16,384 quads); in draws of
-/// whole segments none is.
-const PULLED_CHUNK: u32 = 170;
+/// Lavapipe's draw module cuts an indexed draw into segments of 1,024 indices and shades each
+/// segment's vertices on their own, so a proxy across a segment's end has its shared corners
+/// shaded twice (58 more vertex invocations than corners on the 10,000-glyph grid in draws of
+/// 16,384 quads); in draws of whole segments none is. Proxies per draw when the records are
+/// pulled, and the index pattern of that many: quads 170 (1,020 indices), boxes 28 (1,008).
+fn pulled_chunk(proxy: Proxy) -> u32 {
+    1024 / proxy_indices(proxy).len() as u32
+}
 
-/// [`QUAD_INDICES`] for `PULLED_CHUNK` consecutive quads, quad q's corners at 4q..4q+3.
-fn pulled_quad_indices() -> Vec<u16> {
-    (0..PULLED_CHUNK as u16)
-        .flat_map(|q| QUAD_INDICES.map(|i| 4 * q + i))
+/// The index pattern of one proxy: its corners 0..4 (quad) or 0..8 (box).
+fn proxy_indices(proxy: Proxy) -> Vec<u16> {
+    match proxy {
+        Proxy::Box => box_indices().to_vec(),
+        Proxy::Quad => QUAD_INDICES.to_vec(),
+    }
+}
+
+/// Corners per proxy.
+fn proxy_corners(proxy: Proxy) -> u32 {
+    match proxy {
+        Proxy::Box => 8,
+        Proxy::Quad => 4,
+    }
+}
+
+/// [`proxy_indices`] for [`pulled_chunk`] consecutive proxies, proxy q's corners at
+/// q·corners and on.
+fn pulled_indices(proxy: Proxy) -> Vec<u16> {
+    let one = proxy_indices(proxy);
+    let corners = proxy_corners(proxy) as u16;
+    (0..pulled_chunk(proxy) as u16)
+        .flat_map(|q| one.iter().map(move |&i| corners * q + i))
         .collect()
 }
 
@@ -130,7 +151,7 @@ pub enum RecordSource {
     /// Occlusion culling's listed copies as instances, each one's record index in a second
     /// vertex stream (effects under occlusion culling).
     ListedOrigins,
-    /// Quads only: pulled from the records' buffer by vertex index, many quads per draw
+    /// Pulled from the records' buffer by vertex index, many proxies per draw
     /// ([`ProxyPass::pulls`] says where).
     Pulled,
 }
@@ -150,8 +171,8 @@ pub struct ProxyPass {
     /// Whether it draws occlusion culling's listed copies with their record indices beside
     /// them (a second vertex stream: effects under occlusion culling).
     pub listed_origins: bool,
-    /// Whether its vertex shader pulls each quad's record from the records' buffer (quads
-    /// only, not under occlusion culling): many quads per draw instead of one instance each.
+    /// Whether its vertex shader pulls each proxy's record from the records' buffer (not
+    /// under occlusion culling): many proxies per draw instead of one instance each.
     pub pulled: bool,
 }
 
@@ -170,7 +191,7 @@ impl ProxyPass {
         records: RecordSource,
     ) -> Result<Self> {
         let pulled = records == RecordSource::Pulled;
-        debug_assert!(!pulled || Self::pulls(shader, proxy, effects, true));
+        debug_assert!(!pulled || Self::pulls(shader, effects, true));
         let mut bindings = vec![ellipsoid_binding(0)];
         let mut attributes = ellipsoid_attributes(0, 0).to_vec();
         let mut proxy = proxy;
@@ -274,16 +295,11 @@ impl ProxyPass {
                 blended: one_pass,
             },
         )?;
-        let box_indices = box_indices();
-        let pulled_indices;
-        let index_data: &[u16] = match proxy {
-            Proxy::Box => &box_indices,
-            Proxy::Quad if pulled => {
-                pulled_indices = pulled_quad_indices();
-                &pulled_indices
-            }
-            Proxy::Quad => &QUAD_INDICES,
+        let index_data = match pulled {
+            true => pulled_indices(proxy),
+            false => proxy_indices(proxy),
         };
+        let index_data: &[u16] = &index_data;
         let indices = upload_device_local(
             ctx,
             &format!("{} proxy indices", proxy.name()),
@@ -304,11 +320,10 @@ impl ProxyPass {
 
     /// Whether a pass of `shader` in `proxy` for `effects` pulls its records, where the caller
     /// `allows` it (the device has buffer addresses; not occlusion culling's lists, drawn as
-    /// instances): quads only, and not where the push constants' last slot holds
+    /// instances): ellipsoids' quads and boxes, not where the push constants' last slot holds
     /// antialiasing's visibility words (`aa`) or the depth the edge pass compares with.
-    pub fn pulls(shader: ProxyShader, proxy: Proxy, effects: Effects, allows: bool) -> bool {
+    pub fn pulls(shader: ProxyShader, effects: Effects, allows: bool) -> bool {
         allows
-            && proxy == Proxy::Quad
             && !matches!(shader, ProxyShader::Edge | ProxyShader::Cone { .. })
             && !effects.aa_recast()
     }
@@ -333,9 +348,9 @@ impl ProxyPass {
             pass.bind_pipeline_with_address(&self.pipeline, frame, address, offset)
                 .indexed_pulled(
                     (&self.indices, vk::IndexType::UINT16),
-                    QUAD_INDICES.len() as u32,
-                    4,
-                    PULLED_CHUNK,
+                    proxy_indices(self.proxy).len() as u32,
+                    proxy_corners(self.proxy),
+                    pulled_chunk(self.proxy),
                     ranges,
                 );
             return;

@@ -641,7 +641,7 @@ impl Renderer {
         if let (true, Some(occ)) = (listed, &mut self.occlusion) {
             occ.keep_origins(&self.ctx)?;
         }
-        // Quads pull their records (many per draw) where the device has buffer addresses,
+        // Proxies pull their records (many per draw) where the device has buffer addresses,
         // except under occlusion culling, whose lists are drawn as instances.
         let pulled = !self.occlusion_culls(method) && self.ctx.info.buffer_device_address;
         if let Some((shader, proxy)) = proxy_shader(method) {
@@ -653,7 +653,7 @@ impl Renderer {
             for (shader, proxy) in passes {
                 let records = if listed {
                     RecordSource::ListedOrigins
-                } else if ProxyPass::pulls(shader, proxy, variant, pulled) {
+                } else if ProxyPass::pulls(shader, variant, pulled) {
                     RecordSource::Pulled
                 } else {
                     RecordSource::Instances
