@@ -318,7 +318,7 @@ impl ProxyPass {
         })
     }
 
-    /// Whether a pass of `shader` in `proxy` for `effects` pulls its records, where the caller
+    /// Whether a pass of `shader` for `effects` pulls its records, where the caller
     /// `allows` it (the device has buffer addresses; not occlusion culling's lists, drawn as
     /// instances): ellipsoids' quads and boxes, not where the push constants' last slot holds
     /// antialiasing's visibility words (`aa`) or the depth the edge pass compares with.
