@@ -53,14 +53,11 @@ layout(location = 6) flat out mat3 v_to_world;  // glyph frame -> world, for deb
 void main() {
 #ifdef LISTED_INSTANCES
     InstanceRecord record = frame.splat_instances.g[frame.splat_raster.list[gl_InstanceIndex]];
-    in_center = record.center;
-    in_radius = record.radius;
-    in_ratios = uvec2(record.ratios & 0xFFFFu, record.ratios >> 16);
-    in_rotation = uvec2(record.rot_lo, record.rot_hi);
-    in_color = unpackUnorm4x8(record.color);
 #elif defined(PULLED_RECORDS)
     uint glyph_index = uint(gl_VertexIndex) >> 3;
     InstanceRecord record = frame.glyph_records.g[glyph_index];
+#endif
+#if defined(LISTED_INSTANCES) || defined(PULLED_RECORDS)
     in_center = record.center;
     in_radius = record.radius;
     in_ratios = uvec2(record.ratios & 0xFFFFu, record.ratios >> 16);

@@ -119,14 +119,11 @@ vec4 clipped_box_rect(vec3 c, mat3 Rt, vec3 half_size, vec3 row0, vec3 row1, vec
 void main() {
 #ifdef LISTED_INSTANCES
     InstanceRecord record = frame.splat_instances.g[frame.splat_raster.list[gl_InstanceIndex]];
-    in_center = record.center;
-    in_radius = record.radius;
-    in_ratios = uvec2(record.ratios & 0xFFFFu, record.ratios >> 16);
-    in_rotation = uvec2(record.rot_lo, record.rot_hi);
-    in_color = unpackUnorm4x8(record.color);
 #elif defined(PULLED_RECORDS)
     uint glyph_index = uint(gl_VertexIndex) >> 2;
     InstanceRecord record = frame.glyph_records.g[glyph_index];
+#endif
+#if defined(LISTED_INSTANCES) || defined(PULLED_RECORDS)
     in_center = record.center;
     in_radius = record.radius;
     in_ratios = uvec2(record.ratios & 0xFFFFu, record.ratios >> 16);

@@ -114,7 +114,7 @@ pub(crate) const QUAD_INDICES: [u16; 6] = [0, 1, 2, 2, 1, 3];
 /// 16,384 quads); in draws of whole segments none is. Proxies per draw when the records are
 /// pulled, and the index pattern of that many: quads 170 (1,020 indices), boxes 28 (1,008).
 fn pulled_chunk(proxy: Proxy) -> u32 {
-    1024 / proxy_indices(proxy).len() as u32
+    1024 / indices_per_proxy(proxy)
 }
 
 /// The index pattern of one proxy: its corners 0..4 (quad) or 0..8 (box).
@@ -122,6 +122,14 @@ fn proxy_indices(proxy: Proxy) -> Vec<u16> {
     match proxy {
         Proxy::Box => box_indices().to_vec(),
         Proxy::Quad => QUAD_INDICES.to_vec(),
+    }
+}
+
+/// The length of [`proxy_indices`] (per draw, without building it).
+fn indices_per_proxy(proxy: Proxy) -> u32 {
+    match proxy {
+        Proxy::Box => 36,
+        Proxy::Quad => QUAD_INDICES.len() as u32,
     }
 }
 
@@ -168,12 +176,10 @@ pub struct ProxyPass {
     /// The effects its shaders apply (ambient occlusion, shadows, antialiasing; cones: only
     /// antialiasing).
     pub effects: Effects,
-    /// Whether it draws occlusion culling's listed copies with their record indices beside
-    /// them (a second vertex stream: effects under occlusion culling).
-    pub listed_origins: bool,
-    /// Whether its vertex shader pulls each proxy's record from the records' buffer (not
-    /// under occlusion culling): many proxies per draw instead of one instance each.
-    pub pulled: bool,
+    /// Where its vertex shader gets the records: instances, occlusion culling's listed
+    /// copies with their record indices beside them (only with effects: without, the listed
+    /// copies are plain instances), or pulled from the records' buffer.
+    pub records: RecordSource,
 }
 
 impl ProxyPass {
@@ -242,7 +248,11 @@ impl ProxyPass {
         if one_pass {
             defines.push(("AA_ONE_PASS", "1"));
         }
-        let listed_origins = records == RecordSource::ListedOrigins && effects.any();
+        let records = match records {
+            RecordSource::ListedOrigins if !effects.any() => RecordSource::Instances,
+            other => other,
+        };
+        let listed_origins = records == RecordSource::ListedOrigins;
         if listed_origins {
             defines.push(("LISTED_ORIGINS", "1"));
             let (binding, attribute) = record_index_stream(1, 5);
@@ -313,8 +323,7 @@ impl ProxyPass {
             shader,
             proxy,
             effects,
-            listed_origins,
-            pulled,
+            records,
         })
     }
 
@@ -338,7 +347,7 @@ impl ProxyPass {
         glyphs: &InstanceBuffer,
         ranges: &[(u32, u32)],
     ) {
-        if self.pulled {
+        if self.records == RecordSource::Pulled {
             let offset = EffectFrameConstants::records_offset(self.effects);
             debug_assert_eq!(
                 std::mem::size_of::<F>() as u32,
@@ -348,7 +357,7 @@ impl ProxyPass {
             pass.bind_pipeline_with_address(&self.pipeline, frame, address, offset)
                 .indexed_pulled(
                     (&self.indices, vk::IndexType::UINT16),
-                    proxy_indices(self.proxy).len() as u32,
+                    indices_per_proxy(self.proxy),
                     proxy_corners(self.proxy),
                     pulled_chunk(self.proxy),
                     ranges,
@@ -370,7 +379,8 @@ impl ProxyPass {
 
     /// Draws the records in `list` that the indirect command at `args` names (occlusion
     /// culling's early or late pass); `frame` as in `draw`. A pass built with
-    /// `listed_origins` also reads the records' indices, `origins` (the same slots).
+    /// [`RecordSource::ListedOrigins`] also reads the records' indices, `origins` (the same
+    /// slots).
     pub fn draw_listed<F: bytemuck::Pod>(
         &self,
         pass: &mut RenderPass<'_, '_>,
@@ -380,7 +390,8 @@ impl ProxyPass {
         args: (&Buffer, u64),
     ) {
         let both;
-        let streams: &[&Buffer] = match origins.filter(|_| self.listed_origins) {
+        let listed_origins = self.records == RecordSource::ListedOrigins;
+        let streams: &[&Buffer] = match origins.filter(|_| listed_origins) {
             Some(origins) => {
                 both = [list, origins];
                 &both

@@ -228,7 +228,10 @@ impl Renderer {
     /// How many of the proxy pipelines built so far pull their records (quads drawn many per
     /// draw: render::box_proxy::RecordSource::Pulled) rather than take them as instances.
     pub fn pulled_pipelines(&self) -> usize {
-        self.proxies.iter().filter(|p| p.pulled).count()
+        self.proxies
+            .iter()
+            .filter(|p| p.records == RecordSource::Pulled)
+            .count()
     }
 
     /// Names of the pipelines built so far (what "model only what the scene requires" means
@@ -244,7 +247,7 @@ impl Renderer {
                 } else {
                     format!("{} ({} proxies)", p.shader.label(), p.proxy.name())
                 };
-                match (p.effects.any(), p.listed_origins) {
+                match (p.effects.any(), p.records == RecordSource::ListedOrigins) {
                     (true, true) => format!("{name} with {}, listed", p.effects),
                     (true, false) => format!("{name} with {}", p.effects),
                     (false, _) => name,
@@ -662,8 +665,7 @@ impl Renderer {
                     p.shader == shader
                         && p.proxy == proxy
                         && p.effects == variant
-                        && p.listed_origins == listed
-                        && p.pulled == (records == RecordSource::Pulled)
+                        && p.records == records
                 }) {
                     self.proxies.push(ProxyPass::new(
                         &self.ctx,
@@ -868,7 +870,7 @@ impl Renderer {
         let Some(p) = self.proxies.iter().find(|p| {
             p.shader == ProxyShader::Edge
                 && p.effects == effects.shader_variant()
-                && !p.listed_origins
+                && p.records != RecordSource::ListedOrigins
         }) else {
             return;
         };
@@ -970,7 +972,7 @@ impl Renderer {
                     p.shader == shader
                         && p.proxy == proxy
                         && p.effects == effects.shader_variant()
-                        && !p.listed_origins
+                        && p.records != RecordSource::ListedOrigins
                 }) {
                     if effects.any() {
                         let maps = self.effect_maps().filter(|_| effects.maps());
@@ -1018,8 +1020,11 @@ impl Renderer {
                 p.shader == shader
                     && p.proxy == proxy
                     && p.effects == effects.shader_variant()
-                    && p.listed_origins == effects.any()
-                    && !p.pulled
+                    && p.records
+                        == match effects.any() {
+                            true => RecordSource::ListedOrigins,
+                            false => RecordSource::Instances,
+                        }
             })
         });
         let maps = self.effect_maps().filter(|_| effects.maps());
