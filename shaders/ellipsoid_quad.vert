@@ -41,6 +41,23 @@ layout(location = 2) in uvec2 in_ratios;
 layout(location = 3) in uvec2 in_rotation;
 layout(location = 4) in vec4 in_color;
 #endif
+#ifdef AA_CROSSINGS
+// Antialiasing by coverage's crossings (engine: render::crossings): one instance per pair of
+// glyphs that cut each other, the record indices of the glyph drawn (x) and of the other (y);
+// the records pulled by address.
+layout(location = 5) in uvec2 in_pair;
+// A box bounding the curve where their surfaces meet (world axes, scene origin): its centre
+// and half size.
+layout(location = 6) in vec3 in_crossing_center;
+layout(location = 7) in vec3 in_crossing_half;
+// The other glyph in this one's frame (rotated and centred on it): its centre, radii, colour,
+// the rotation from its frame into this one's, and its record index (its effect map).
+layout(location = 18) flat out vec3 v_partner_center;
+layout(location = 19) flat out vec3 v_partner_radii;
+layout(location = 20) flat out vec3 v_partner_color;
+layout(location = 21) flat out mat3 v_partner_to_local;
+layout(location = 24) flat out uint v_partner_glyph;
+#endif
 #ifdef LISTED_ORIGINS
 // Occlusion culling's draw list holds copies of the records: each one's own index beside it
 // (engine: render::occlusion, `origins`), for its effect map and its antialiasing id.
@@ -119,6 +136,9 @@ vec4 clipped_box_rect(vec3 c, mat3 Rt, vec3 half_size, vec3 row0, vec3 row1, vec
 void main() {
 #ifdef LISTED_INSTANCES
     InstanceRecord record = frame.splat_instances.g[frame.splat_raster.list[gl_InstanceIndex]];
+#elif defined(AA_CROSSINGS)
+    uint glyph_index = in_pair.x;
+    InstanceRecord record = frame.glyph_records.g[glyph_index];
 #elif defined(PULLED_RECORDS)
     uint glyph_index = uint(gl_VertexIndex) >> 2;
     InstanceRecord record = frame.glyph_records.g[glyph_index];
@@ -208,10 +228,46 @@ void main() {
     // pixels whose squares the outline crosses. The quad stays in the same plane, so the glyph
     // pass's inside pixels keep their colours (the ray's entry into the box is found per
     // fragment).
+#ifdef AA_CROSSINGS
+    // The pixels the crossing reaches: within both outlines' screen-aligned rectangles and
+    // the rectangle of the curve's box on screen (its corners projected), each grown by a
+    // pixel; where the near plane reaches the box, the outlines' alone.
+    InstanceRecord other = frame.glyph_records.g[in_pair.y];
+    ScreenEllipse other_outline = screen_ellipse(
+        other.center, rotation_matrix(unpack_rotation(uvec2(other.rot_lo, other.rot_hi))),
+        unpack_radii(other.radius, uvec2(other.ratios & 0xFFFFu, other.ratios >> 16)));
+    if (!outline.whole && !other_outline.whole) {
+        vec2 pixel = 1.0 / outline.scale;  // NDC per pixel
+        vec2 pad = (sqrt(max(outline.sigma.xz, 0.0)) + EDGE_PAD_PX) * pixel;
+        vec2 other_pad = (sqrt(max(other_outline.sigma.xz, 0.0)) + EDGE_PAD_PX) * pixel;
+        vec4 both = vec4(max(outline.centre * pixel - pad, other_outline.centre * pixel - other_pad),
+                         min(outline.centre * pixel + pad, other_outline.centre * pixel + other_pad));
+        vec4 curve = vec4(1e30, 1e30, -1e30, -1e30);
+        bool behind = false;
+        for (int i = 0; i < 8; ++i) {
+            vec3 corner = in_crossing_center
+                + vec3((i & 1) == 0 ? -1.0 : 1.0, (i & 2) == 0 ? -1.0 : 1.0,
+                       (i & 4) == 0 ? -1.0 : 1.0) * in_crossing_half;
+            vec4 clip = vp * vec4(corner, 1.0);
+            behind = behind || (ORTHOGRAPHIC == 0u && clip.w <= near * 1.001);
+            vec2 p = clip.xy / clip.w;
+            curve = vec4(min(curve.xy, p), max(curve.zw, p));
+        }
+        if (!behind) {
+            curve += vec4(-EDGE_PAD_PX * pixel, EDGE_PAD_PX * pixel);
+            both = vec4(max(both.xy, curve.xy), min(both.zw, curve.zw));
+        }
+        visible = visible && both.x <= both.z && both.y <= both.w;
+        both = clamp(both, -1.0, 1.0);
+        ndc = vec2((gl_VertexIndex & 1) == 0 ? both.x : both.z,
+                   (gl_VertexIndex & 2) == 0 ? both.y : both.w);
+    }
+#else
     OutlineRect outline_box = outline_rect(outline, OUTLINE_PAD_PX);
     if (!outline.whole && outline_box.fits) {
         ndc = outline_corner(outline, outline_box, gl_VertexIndex);
     }
+#endif
 #endif
 
     // The quad lies in the plane at the glyph centre's view depth (at its far end when the near
@@ -248,6 +304,16 @@ void main() {
 #else
     v_glyph = gl_InstanceIndex;
 #endif
+#endif
+#ifdef AA_CROSSINGS
+    InstanceRecord partner = frame.glyph_records.g[in_pair.y];
+    mat3 partner_R = rotation_matrix(unpack_rotation(uvec2(partner.rot_lo, partner.rot_hi)));
+    v_partner_center = Rt * (partner.center - in_center);
+    v_partner_radii =
+        unpack_radii(partner.radius, uvec2(partner.ratios & 0xFFFFu, partner.ratios >> 16));
+    v_partner_color = unpackUnorm4x8(partner.color).rgb;
+    v_partner_to_local = Rt * partner_R;
+    v_partner_glyph = in_pair.y;
 #endif
 #ifdef EFFECT_SHADOWS
     vec4 light = effect_light(frame_effect_maps());

@@ -309,6 +309,65 @@ fn coverage_blends_each_edge_by_its_exact_coverage() {
     assert_clean(&ctx);
 }
 
+/// Antialiasing by coverage where glyphs cut each other (render::crossings): the two
+/// overlapping glyphs are found to be one crossing pair, its pass is built, and the
+/// silhouette error — two thirds of which lay on the crossing without it — falls to at most
+/// 1/4.5 of the error without antialiasing, its 99th percentile to 1/2.5 (measured: 5.0–6.1×
+/// and 2.8–6.7×; without the crossing pass 3.3–3.5× and 1.2–1.4×, which fails), both
+/// projections, sdf and analytic in quads and boxes. The 25 small glyphs apart
+/// from each other have no pair and build no such pass.
+#[test]
+fn coverage_antialiases_where_glyphs_cut_each_other() {
+    let ctx = context();
+    let size = (96, 96);
+    let (_, mut two) = scenes().swap_remove(0);
+    let coverage = Effects::parse("aa=coverage").unwrap();
+    let mut r = Renderer::new(&ctx, &two, size).unwrap();
+    assert_eq!(
+        r.crossing_pair_count(),
+        None,
+        "found before aa=coverage is asked for"
+    );
+    r.set_effects(&two, coverage).unwrap();
+    assert_eq!(r.crossing_pair_count(), Some(1));
+    r.render("analytic".parse().unwrap(), &two.camera_or_default())
+        .unwrap();
+    assert!(
+        r.built_pipelines()
+            .iter()
+            .any(|p| p == "crossings with aa=coverage"),
+        "{:?}",
+        r.built_pipelines()
+    );
+    let mut failures = Vec::new();
+    for_each_coverage_case(&ctx, &mut two, size, |case, _| {
+        let CoverageCase {
+            label,
+            plain,
+            err,
+            pixels: n,
+            ..
+        } = case;
+        eprintln!(
+            "two overlapping {label}: mean {:.2}/255 (without {:.2}, {:.2}x), p99 {:.1} \
+             (without {:.1}) over {n} px",
+            err.mean,
+            plain.mean,
+            plain.mean / err.mean,
+            err.p99,
+            plain.p99
+        );
+        if *n < 200 || err.mean * 4.5 > plain.mean || err.p99 * 2.5 > plain.p99 {
+            failures.push(format!(
+                "{label}: {n} px, mean {:.2} vs {:.2}, p99 {:.1} vs {:.1}",
+                err.mean, plain.mean, err.p99, plain.p99
+            ));
+        }
+    });
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert_clean(&ctx);
+}
+
 /// Antialiasing by coverage follows outlines that curve within a pixel: 25 small glyphs
 /// (2–9 px across on screen, 8–13 px apart), each alone over the background, both
 /// projections, sdf and analytic in quads and boxes. The slab's straight sides over-cover
@@ -335,6 +394,18 @@ fn coverage_follows_curved_outlines() {
         .collect();
     let camera = Camera::new(DVec3::new(0.0, 0.0, 8.0), DVec3::ZERO, DVec3::Y, 40.0).unwrap();
     let mut scene = scene_of(glyphs, camera);
+    let mut apart = Renderer::new(&ctx, &scene, size).unwrap();
+    apart
+        .set_effects(&scene, Effects::parse("aa=coverage").unwrap())
+        .unwrap();
+    apart
+        .render("analytic".parse().unwrap(), &scene.camera_or_default())
+        .unwrap();
+    assert_eq!(apart.crossing_pair_count(), Some(0));
+    assert!(!apart
+        .built_pipelines()
+        .iter()
+        .any(|p| p.contains("crossings")));
     let mut failures = Vec::new();
     for_each_coverage_case(&ctx, &mut scene, size, |case, _| {
         let CoverageCase {

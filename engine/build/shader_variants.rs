@@ -188,6 +188,25 @@ pub fn shader_variants() -> Vec<(&'static str, Vec<(&'static str, &'static str)>
         })
         .collect();
     out.extend(pulled);
+    // Antialiasing by coverage's crossings (render/crossings.rs), with each subset of the map
+    // effects, with and without the debug attachment.
+    for debug in [false, true] {
+        for set in 0..4u32 {
+            let mut d = map_defines(set & 1 != 0, set & 2 != 0);
+            if debug {
+                d.push(("DEBUG_OUTPUTS", "1"));
+            }
+            d.extend([
+                ("AA_COVERAGE", "1"),
+                ("QUAD_PROXY", "1"),
+                ("AA_ONE_PASS", "1"),
+                ("PULLED_RECORDS", "1"),
+                ("AA_CROSSINGS", "1"),
+            ]);
+            out.push(("ellipsoid_quad.vert", d.clone()));
+            out.push(("ellipsoid_crossing.frag", d));
+        }
+    }
     // Occlusion culling (render/occlusion.rs).
     out.push(("occlusion_cull.comp", Vec::new()));
     out.push(("depth_pyramid.comp", Vec::new()));

@@ -30,8 +30,9 @@
 //! the background and over other glyphs alike, in any order.
 //!
 //! Nothing of it exists without `aa=coverage`: no copy, no edge pipeline, no test in the glyph
-//! shaders. Not antialiased by it: cones (refused: `aa` antialiases them), the crossing where
-//! two glyphs cut each other (a hard step); edges of two glyphs in one pixel blend in draw
+//! shaders. Where two glyphs cut each other, their crossing is blended by a pass of its own
+//! (render::crossings), only in scenes with such pairs. Not antialiased by it: cones
+//! (refused: `aa` antialiases them); edges of two glyphs in one pixel blend in draw
 //! order, which is why it is refused under occlusion culling (its lists' order is not the
 //! bricks', so the image would not be the frustum-culled one).
 

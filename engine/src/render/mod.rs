@@ -3,6 +3,7 @@
 
 pub mod antialias;
 pub mod box_proxy;
+pub mod crossings;
 pub mod culling;
 pub mod edge_blend;
 pub mod effect_maps;
@@ -38,6 +39,7 @@ use crate::vk::command::{submit_once, Encoder, RenderPass};
 use crate::vk::{Context, Image};
 use antialias::AntialiasPass;
 use box_proxy::{ProxyPass, ProxyShader, RecordSource};
+use crossings::CrossingPass;
 use culling::{visible_ranges, Brick, BrickSorter, Frustum};
 use edge_blend::EdgeDepth;
 use effect_maps::{EffectFrameConstants, EffectMaps};
@@ -127,6 +129,11 @@ pub struct Renderer {
     /// Antialiasing by coverage's copy of the depth drawn, built when `aa=coverage` is first
     /// drawn.
     edge_depth: Option<EdgeDepth>,
+    /// The pairs of glyphs that cut each other (render::crossings), found when `aa=coverage`
+    /// is first asked for.
+    crossing_pairs: Option<Vec<crossings::CrossingPair>>,
+    /// Their pass, built for the effects it shades with, when a scene has any.
+    crossings: Vec<CrossingPass>,
 }
 
 impl Renderer {
@@ -206,6 +213,8 @@ impl Renderer {
             effect_params: None,
             antialias: None,
             edge_depth: None,
+            crossing_pairs: None,
+            crossings: Vec::new(),
         })
     }
 
@@ -261,6 +270,11 @@ impl Renderer {
         if let Some(a) = &self.antialias {
             v.extend(a.pipeline_names());
         }
+        v.extend(
+            self.crossings
+                .iter()
+                .map(|c| format!("crossings with {}", c.effects)),
+        );
         let mut polys: Vec<(u32, String)> = self
             .poly
             .iter()
@@ -353,6 +367,9 @@ impl Renderer {
                     resolution,
                 )?);
             }
+        }
+        if effects.aa_coverage() && self.crossing_pairs.is_none() {
+            self.crossing_pairs = Some(crossings::crossing_pairs(scene, self.origin));
         }
         if effects.aa_recast() && !self.target.storage {
             // Antialiasing's shading pass writes the colour image from a compute shader.
@@ -508,6 +525,7 @@ impl Renderer {
             self.splats.clear();
             self.occlusion = None;
             self.antialias = None;
+            self.crossings.clear();
         }
     }
 
@@ -629,6 +647,21 @@ impl Renderer {
         }
         if self.ellipsoids.is_none() {
             return Ok(());
+        }
+        if self.crosses(method, effects) {
+            let variant = effects.shader_variant();
+            let pairs = self.crossing_pairs.as_deref().unwrap_or(&[]);
+            if !self.crossings.iter().any(|c| c.effects == variant) {
+                if let Some(pass) = CrossingPass::new(
+                    &self.ctx,
+                    pairs,
+                    self.target.attachments,
+                    self.projection,
+                    variant,
+                )? {
+                    self.crossings.push(pass);
+                }
+            }
         }
         if self.occlusion_culls(method) && self.occlusion.is_none() {
             let size = self.size();
@@ -832,6 +865,7 @@ impl Renderer {
             pass = self.target.resume(&mut enc);
             self.record_coverage_edges(&mut pass, method, &frame, depth, &drawn);
         }
+        self.record_crossings(&mut pass, method, &frame);
         self.record_cones(&mut pass, method, &frame, antialias);
         if let Some(aa) = antialias {
             drop(pass);
@@ -850,6 +884,47 @@ impl Renderer {
         if let Some(labels) = self.labels.as_ref().filter(|_| self.show_labels) {
             labels.draw(&mut pass, camera, self.size());
         }
+    }
+
+    /// Whether frames of `method` with `effects` draw antialiasing by coverage's crossings
+    /// (render::crossings): `aa=coverage` in the sdf and analytic methods, where the device
+    /// has buffer addresses (the pass pulls its records) and the scene has glyphs that cut
+    /// each other.
+    fn crosses(&self, method: Method, effects: Effects) -> bool {
+        effects.aa_coverage()
+            && matches!(method, Method::Sdf(_) | Method::Analytic(_))
+            && self.ctx.info.buffer_device_address
+            && self.crossing_pairs.as_ref().is_some_and(|p| !p.is_empty())
+    }
+
+    /// Pairs of glyphs that cut each other in the scene, once `aa=coverage` has been asked
+    /// for (render::crossings; None before).
+    pub fn crossing_pair_count(&self) -> Option<usize> {
+        self.crossing_pairs.as_ref().map(Vec::len)
+    }
+
+    /// Antialiasing by coverage's crossings, after the glyph pass (and the boxes' edge pass).
+    fn record_crossings(
+        &self,
+        pass: &mut RenderPass<'_, '_>,
+        method: Method,
+        frame: &FrameConstants,
+    ) {
+        let effects = self.effects_for(method);
+        let Some(glyphs) = self
+            .ellipsoids
+            .as_ref()
+            .filter(|_| self.crosses(method, effects))
+        else {
+            return;
+        };
+        let variant = effects.shader_variant();
+        let Some(c) = self.crossings.iter().find(|c| c.effects == variant) else {
+            return;
+        };
+        let maps = self.effect_maps().filter(|_| effects.maps());
+        let push = EffectFrameConstants::new(frame, maps, None, self.size().0);
+        c.draw(pass, &push, glyphs);
     }
 
     /// Antialiasing by coverage (`aa=coverage`): after every ellipsoid is drawn and the depth
