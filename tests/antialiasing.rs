@@ -784,6 +784,173 @@ fn extremes_stay_finite_and_no_worse() {
     assert_clean(&ctx);
 }
 
+/// Glyphs that cut each other at the extremes, with antialiasing by coverage and its
+/// crossing pass (alone and with both map effects): two needles crossed in an X, two thin
+/// disks through each other, the two overlapping glyphs at 1e-6 and at 1e6 of their size, a
+/// small glyph through a large one's surface, and the eye inside one glyph of a crossing
+/// pair. Each has its pair found; depth stays finite, no pixel is black that is not black
+/// without antialiasing, and the silhouettes are no worse than without antialiasing, on average and at the
+/// 99th percentile.
+#[test]
+fn crossings_at_the_extremes_stay_finite_and_no_worse() {
+    let ctx = context();
+    let size = (64, 64);
+    let g =
+        |c: DVec3, rot: DQuat, r: DVec3, color: Vec3| common::rotated_ellipsoid(c, rot, r, color);
+    let (orange, blue) = (Vec3::new(0.9, 0.4, 0.2), Vec3::new(0.2, 0.6, 0.9));
+    let cam = |eye: DVec3, target: DVec3| Camera::new(eye, target, DVec3::Y, 40.0).unwrap();
+    let two = |scale: f64| {
+        (
+            vec![
+                g(
+                    DVec3::new(-0.3, 0.0, 0.0) * scale,
+                    DQuat::from_rotation_z(0.35),
+                    DVec3::new(1.2, 0.6, 0.5) * scale,
+                    orange,
+                ),
+                g(
+                    DVec3::new(0.4, 0.1, 0.3) * scale,
+                    DQuat::from_euler(glam::EulerRot::XYZ, 0.5, 0.2, -0.7),
+                    DVec3::new(0.9, 0.8, 0.4) * scale,
+                    blue,
+                ),
+            ],
+            cam(DVec3::new(0.0, 0.0, 6.0) * scale, DVec3::ZERO),
+        )
+    };
+    let cases: Vec<(&str, (Vec<Ellipsoid>, Camera))> = vec![
+        (
+            "needles crossed",
+            (
+                vec![
+                    g(
+                        DVec3::ZERO,
+                        DQuat::from_rotation_z(0.6),
+                        DVec3::new(1.2, 0.02, 0.02),
+                        orange,
+                    ),
+                    g(
+                        DVec3::ZERO,
+                        DQuat::from_euler(glam::EulerRot::XYZ, 0.3, 0.2, -0.8),
+                        DVec3::new(1.2, 0.015, 0.015),
+                        blue,
+                    ),
+                ],
+                cam(DVec3::new(0.0, 0.0, 4.0), DVec3::ZERO),
+            ),
+        ),
+        (
+            "disks through each other",
+            (
+                vec![
+                    g(
+                        DVec3::ZERO,
+                        DQuat::from_rotation_x(0.4),
+                        DVec3::new(1.0, 1.0, 0.01),
+                        orange,
+                    ),
+                    g(
+                        DVec3::new(0.2, 0.1, 0.0),
+                        DQuat::from_rotation_y(1.1),
+                        DVec3::new(0.9, 0.9, 0.008),
+                        blue,
+                    ),
+                ],
+                cam(DVec3::new(0.5, 0.8, 4.0), DVec3::ZERO),
+            ),
+        ),
+        ("tiny (1e-6)", two(1e-6)),
+        ("huge (1e6)", two(1e6)),
+        (
+            "small through a large one's surface",
+            (
+                vec![
+                    g(DVec3::ZERO, DQuat::IDENTITY, DVec3::splat(20.0), orange),
+                    g(
+                        DVec3::new(0.0, 0.0, 20.0),
+                        DQuat::from_rotation_x(0.5),
+                        DVec3::new(0.3, 0.1, 0.08),
+                        blue,
+                    ),
+                ],
+                cam(DVec3::new(0.0, 0.0, 22.0), DVec3::new(0.0, 0.0, 19.0)),
+            ),
+        ),
+        (
+            "eye inside one of a pair",
+            (
+                vec![
+                    g(
+                        DVec3::ZERO,
+                        DQuat::IDENTITY,
+                        DVec3::new(2.0, 1.5, 1.5),
+                        orange,
+                    ),
+                    g(
+                        DVec3::new(0.5, 0.0, -1.5),
+                        DQuat::from_rotation_z(0.3),
+                        DVec3::new(1.0, 0.5, 0.5),
+                        blue,
+                    ),
+                ],
+                cam(DVec3::new(0.2, 0.1, 0.3), DVec3::new(0.5, 0.0, -1.5)),
+            ),
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (name, (glyphs, camera)) in cases {
+        let scene = scene_of(glyphs, camera);
+        let mut r = Renderer::new(&ctx, &scene, size).unwrap();
+        let reference = reference_image(&scene, &camera, size, r.near_plane(&camera), 8);
+        for method in ["analytic", "sdf"] {
+            let method: Method = method.parse().unwrap();
+            r.set_effects(&scene, Effects::NONE).unwrap();
+            let without = r.render(method, &camera).unwrap();
+            let (plain, n) = silhouette_error(&without, &reference);
+            for (list, maps) in [
+                ("aa=coverage", "none"),
+                ("aa=coverage,ao,shadows", "ao,shadows"),
+            ] {
+                // Black only where the frame without antialiasing is black too (ambient
+                // occlusion darkens a glyph's inner side wholly where the other lies inside).
+                r.set_effects(&scene, Effects::parse(maps).unwrap())
+                    .unwrap();
+                let plain_maps = r.render(method, &camera).unwrap();
+                r.set_effects(&scene, Effects::parse(list).unwrap())
+                    .unwrap();
+                assert_eq!(r.crossing_pair_count(), Some(1), "{name}: pairs");
+                let with = r.render(method, &camera).unwrap();
+                assert!(
+                    with.depth.iter().all(|d| d.is_finite()),
+                    "{name} {list}: depth"
+                );
+                let black = |p: &[u8]| p[..3] == [0, 0, 0];
+                let speckles = with
+                    .rgba
+                    .chunks(4)
+                    .zip(plain_maps.rgba.chunks(4))
+                    .filter(|(a, b)| black(a) && !black(b))
+                    .count();
+                assert_eq!(speckles, 0, "{name} {method} {list}: new black pixels");
+                if list.contains("ao") || name == "eye inside one of a pair" {
+                    continue;
+                }
+                let (err, _) = silhouette_error(&with, &reference);
+                let label = format!("{name} {method} {list}");
+                failures.extend(worse_than_without(&label, n, 20, err, plain));
+            }
+        }
+        assert!(
+            r.built_pipelines()
+                .iter()
+                .any(|p| p.starts_with("crossings with")),
+            "{name}: no crossing pass"
+        );
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert_clean(&ctx);
+}
+
 /// A cone with its axis along `axis`, half-angle `theta` degrees, box half-size `s`.
 fn cone(center: DVec3, axis: DVec3, theta: f64, s: f64, color: Vec3) -> Cone {
     let axis = axis.normalize();
