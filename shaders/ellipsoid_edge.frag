@@ -10,8 +10,8 @@
 // effects — at alpha = the pixel's coverage by the glyph. What lies behind is what the
 // glyph pass drew there (the background, or another glyph's inside), so the edge blends over
 // the background and over other glyphs alike, without sorting. Not exact where two glyphs'
-// edges share a pixel (they blend in draw order), nor where glyphs cut each other (that
-// crossing keeps the depth test's hard step); the exact method is `aa` (render::antialias).
+// edges share a pixel (they blend in draw order); where glyphs cut each other the crossing
+// pass blends after it (render::crossings); the exact method is `aa` (render::antialias).
 #include "common/frame.glsl"
 #include "common/shading.glsl"
 #include "common/box_ray.glsl"
