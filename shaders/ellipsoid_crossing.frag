@@ -32,6 +32,10 @@ layout(location = 21) flat in mat3 v_partner_to_local;
 layout(location = 24) flat in uint v_partner_glyph;
 #include "common/coverage.glsl"  // after the inputs its helpers read
 
+// Tested early, at the quad's depth: the crossing box's nearest (ellipsoid_quad.vert), so
+// that the pixels where what is drawn lies in front of the whole crossing are not shaded.
+layout(early_fragment_tests) in;
+
 layout(location = 0) out vec4 out_color;
 #ifdef DEBUG_OUTPUTS
 layout(location = 1) out vec4 out_debug;  // alpha 0: the overlay keeps the glyph pass's
@@ -56,8 +60,13 @@ float entry(vec3 o, vec3 d, vec3 radii) {
 // The pixel's ray offset by `px` pixels (screen axes of the outline's v_rel): its start on
 // the quad's plane, its direction with a unit forward component, and the start's view depth.
 void pixel_ray(vec2 px, out vec3 start, out vec3 dir, out float z_start) {
-    start = v_local + px.x * v_pixel_dx + px.y * v_pixel_dy;
     vec3 f = v_forward_local;
+    // v_pixel_dx, v_pixel_dy step on the plane through the glyph's centre; the quad's lies at
+    // the crossing box's nearest depth, where perspective makes the step smaller by the ratio
+    // of the two view depths.
+    float scale = ORTHOGRAPHIC == 1u ? 1.0
+                                     : dot(v_local - v_eye_local, f) / -dot(v_eye_local, f);
+    start = v_local + scale * (px.x * v_pixel_dx + px.y * v_pixel_dy);
     z_start = dot(start - v_eye_local, f);
     dir = ORTHOGRAPHIC == 1u ? f : (start - v_eye_local) / z_start;
 }
@@ -141,13 +150,6 @@ void main() {
 #endif
     color = usable && alpha > 0.0 ? color : vec3(0.0);
     out_color = vec4(color * alpha, alpha);
-    // Tested at the front glyph's depth at the centre, a hundredth of the smaller glyph's size
-    // nearer (the glyph pass's own depth there, marched by sdf, may lie that much off the
-    // exact): a third glyph in front of both keeps the pixel.
-    float size = min(max(max(v_radii.x, v_radii.y), v_radii.z),
-                     max(max(v_partner_radii.x, v_partner_radii.y), v_partner_radii.z));
-    float z_front = min(e0.x, e0.y) - 0.01 * size;
-    gl_FragDepth = usable ? view_depth_depth(max(z_front, frame.eye_near.w)) : 0.0;
 #ifdef DEBUG_OUTPUTS
     out_debug = vec4(0.0);
 #endif

@@ -167,6 +167,11 @@ void main() {
     vec3 m_f = radii * (Rt * f);  // Mᵀf = Λ Rᵀ f
     float extent_f = length(m_f);  // half depth extent of the ellipsoid along f
     vec4 rect;
+#ifdef AA_CROSSINGS
+    // The view depth of the crossing box's nearest corner (the near plane where the box
+    // reaches it): the crossing pass's quad lies there, tested early (ellipsoid_crossing.frag).
+    float crossing_near = 1.001 * near;
+#endif
 #ifdef AA_COVERAGE
     ScreenEllipse outline = screen_ellipse(in_center, R, radii);
 #endif
@@ -244,18 +249,22 @@ void main() {
                          min(outline.centre * pixel + pad, other_outline.centre * pixel + other_pad));
         vec4 curve = vec4(1e30, 1e30, -1e30, -1e30);
         bool behind = false;
+        float nearest = 1e30;
         for (int i = 0; i < 8; ++i) {
             vec3 corner = in_crossing_center
                 + vec3((i & 1) == 0 ? -1.0 : 1.0, (i & 2) == 0 ? -1.0 : 1.0,
                        (i & 4) == 0 ? -1.0 : 1.0) * in_crossing_half;
             vec4 clip = vp * vec4(corner, 1.0);
-            behind = behind || (ORTHOGRAPHIC == 0u && clip.w <= near * 1.001);
+            float z = dot(corner - eye, f);
+            behind = behind || z <= near * 1.001;
+            nearest = min(nearest, z);
             vec2 p = clip.xy / clip.w;
             curve = vec4(min(curve.xy, p), max(curve.zw, p));
         }
         if (!behind) {
             curve += vec4(-EDGE_PAD_PX * pixel, EDGE_PAD_PX * pixel);
             both = vec4(max(both.xy, curve.xy), min(both.zw, curve.zw));
+            crossing_near = nearest;
         }
         visible = visible && both.x <= both.z && both.y <= both.w;
         both = clamp(both, -1.0, 1.0);
@@ -281,6 +290,9 @@ void main() {
     // The edge pass (ellipsoid_edge.frag) tests its fragments early at this plane's depth:
     // the glyph's nearest, so that only fragments wholly behind what is drawn are dropped.
     depth = max(c_f - reach_f, 1.001 * near);
+#endif
+#ifdef AA_CROSSINGS
+    depth = crossing_near;
 #endif
     // Perspective: the corner's ray from the eye; orthographic: from its point on the eye's
     // plane, along f.
