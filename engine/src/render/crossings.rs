@@ -7,15 +7,16 @@
 //! ([`crossing_pairs`], exact in f64), with a box bounding the curve along which their
 //! surfaces meet (sampled on the smaller glyph's surface); a scene without any gets nothing
 //! here. After the glyph pass (and the boxes' edge pass) one quad per pair is drawn over that
-//! box's rectangle on screen, within the smaller glyph's outline
+//! box's rectangle on screen, within both glyphs' outlines' rectangles
 //! (shaders/ellipsoid_crossing.frag): at each pixel both glyphs are intersected
 //! exactly along three rays (the centre's and half a pixel along each axis), which give the
 //! difference of their view depths as a plane across the pixel; the part of the pixel where
 //! the glyph behind at the centre is in front (a half-plane: shaders/common/coverage.glsl's
 //! closed form) is that glyph shaded once at its centroid, blended over what the glyph pass
-//! drew by that part's area. The fragment is depth tested at the front glyph's depth at the
-//! centre (a hundredth of the smaller glyph's size nearer, for the march's tolerance), so a
-//! third glyph in front of both keeps the pixel; it writes no depth.
+//! drew by that part's area. The quad lies at the view depth of the box's nearest corner and
+//! is depth tested early there, so pixels where what is drawn lies in front of the whole
+//! crossing (a third glyph in front of both, the front glyph's surface far from the curve)
+//! are not shaded; it writes no depth.
 
 use std::sync::Arc;
 
