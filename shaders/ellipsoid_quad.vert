@@ -150,6 +150,13 @@ void main() {
     in_rotation = uvec2(record.rot_lo, record.rot_hi);
     in_color = unpackUnorm4x8(record.color);
 #endif
+#ifdef AA_CROSSINGS
+    // The other glyph of the pair, read and unpacked once for its outline and its outputs.
+    InstanceRecord partner = frame.glyph_records.g[in_pair.y];
+    mat3 partner_R = rotation_matrix(unpack_rotation(uvec2(partner.rot_lo, partner.rot_hi)));
+    vec3 partner_radii =
+        unpack_radii(partner.radius, uvec2(partner.ratios & 0xFFFFu, partner.ratios >> 16));
+#endif
     mat3 R = rotation_matrix(unpack_rotation(in_rotation));
     vec3 radii = unpack_radii(in_radius, in_ratios);
     vec3 half_size = radii * BOX_MARGIN;
@@ -237,10 +244,7 @@ void main() {
     // The pixels the crossing reaches: within both outlines' screen-aligned rectangles and
     // the rectangle of the curve's box on screen (its corners projected), each grown by a
     // pixel; where the near plane reaches the box, the outlines' alone.
-    InstanceRecord other = frame.glyph_records.g[in_pair.y];
-    ScreenEllipse other_outline = screen_ellipse(
-        other.center, rotation_matrix(unpack_rotation(uvec2(other.rot_lo, other.rot_hi))),
-        unpack_radii(other.radius, uvec2(other.ratios & 0xFFFFu, other.ratios >> 16)));
+    ScreenEllipse other_outline = screen_ellipse(partner.center, partner_R, partner_radii);
     if (!outline.whole && !other_outline.whole) {
         vec2 pixel = 1.0 / outline.scale;  // NDC per pixel
         vec2 pad = (sqrt(max(outline.sigma.xz, 0.0)) + EDGE_PAD_PX) * pixel;
@@ -318,11 +322,8 @@ void main() {
 #endif
 #endif
 #ifdef AA_CROSSINGS
-    InstanceRecord partner = frame.glyph_records.g[in_pair.y];
-    mat3 partner_R = rotation_matrix(unpack_rotation(uvec2(partner.rot_lo, partner.rot_hi)));
     v_partner_center = Rt * (partner.center - in_center);
-    v_partner_radii =
-        unpack_radii(partner.radius, uvec2(partner.ratios & 0xFFFFu, partner.ratios >> 16));
+    v_partner_radii = partner_radii;
     v_partner_color = unpackUnorm4x8(partner.color).rgb;
     v_partner_to_local = Rt * partner_R;
     v_partner_glyph = in_pair.y;

@@ -94,10 +94,14 @@ fn crossing_bounds(a: &Ellipsoid, b: &Ellipsoid) -> Option<(DVec3, DVec3)> {
     curve_bounds_on(a, b).or_else(|| curve_bounds_on(b, a))
 }
 
+/// A glyph's axes as the columns of its rotation (glyph frame → world).
+fn axes_matrix(g: &Ellipsoid) -> DMat3 {
+    DMat3::from_cols(g.axes[0], g.axes[1], g.axes[2])
+}
+
 fn curve_bounds_on(surface: &Ellipsoid, other: &Ellipsoid) -> Option<(DVec3, DVec3)> {
     let n = CURVE_SAMPLES;
-    let frame = |g: &Ellipsoid| DMat3::from_cols(g.axes[0], g.axes[1], g.axes[2]);
-    let (to_world, to_other) = (frame(surface), frame(other).transpose());
+    let (to_world, to_other) = (axes_matrix(surface), axes_matrix(other).transpose());
     let point = |i: usize, j: usize| {
         let theta = std::f64::consts::PI * i as f64 / n as f64;
         let phi = std::f64::consts::PI * j as f64 / n as f64;
@@ -205,11 +209,10 @@ fn overlapping(glyphs: &[Ellipsoid]) -> Vec<(usize, usize)> {
 /// Whether two solid ellipsoids share a point: in `b`'s unit-sphere frame `a` is an
 /// ellipsoid, and they intersect where its distance from the origin is at most 1.
 pub fn solids_intersect(a: &Ellipsoid, b: &Ellipsoid) -> bool {
-    let frame = |g: &Ellipsoid| DMat3::from_cols(g.axes[0], g.axes[1], g.axes[2]);
-    let to_b = DMat3::from_diagonal(b.radii.recip()) * frame(b).transpose();
+    let to_b = DMat3::from_diagonal(b.radii.recip()) * axes_matrix(b).transpose();
     // a = {c + M s : |s| ≤ 1} in b's unit frame.
     let c = to_b * (a.center - b.center);
-    let m = to_b * frame(a) * DMat3::from_diagonal(a.radii);
+    let m = to_b * axes_matrix(a) * DMat3::from_diagonal(a.radii);
     let Some((values, vectors)) = crate::scene::tensor::symmetric_eigen(m * m.transpose()) else {
         return false;
     };
@@ -302,7 +305,8 @@ impl CrossingPass {
                 attributes: &attributes,
                 cull: vk::CullModeFlags::NONE,
                 front_face: super::FRONT_FACE,
-                // The fragment is tested at the front glyph's own depth, nudged nearer.
+                // Tested early at the quad's depth, the crossing box's nearest
+                // (ellipsoid_quad.vert); no depth written.
                 depth_compare: vk::CompareOp::GREATER_OR_EQUAL,
                 color_formats: attachments.formats(),
                 depth_format: super::target::DEPTH_FORMAT,
@@ -332,11 +336,6 @@ impl CrossingPass {
             count: pairs.len() as u32,
             effects,
         }))
-    }
-
-    /// Pairs drawn.
-    pub fn count(&self) -> u32 {
-        self.count
     }
 
     /// Draws every pair over what the glyph pass drew; `frame` the glyph pass's constants
